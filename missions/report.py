@@ -7,6 +7,8 @@ import json
 import math
 from pathlib import Path
 
+from missions.toss_metrics import summary_line
+
 
 def print_summary(result) -> None:
     s = result.scenario
@@ -23,6 +25,8 @@ def print_summary(result) -> None:
         print(f"    attitude error RMS {m['rms_attitude_error_deg']:.1f} deg; max tilt {m['max_tilt_deg']:.1f} deg; "
               f"effort RMS {_figure(m['rms_thrust_n'], '.1f')} N, {_figure(m['rms_torque_nm'], '.2f')} N m; "
               f"saturated {m['time_saturated_s']:.2f} s; onboard tick {m['onboard_us_per_step']:.0f} us/step")
+        if "released_at" in m:  # a thrown vehicle (missions/toss_metrics.py)
+            print(f"    {summary_line(m)}")
         if "est_rms_position_error" in m:
             print(f"    estimate ({m.get('estimator', '?')}) vs truth: "
                   f"position RMS {m['est_rms_position_error']:.3f} m (max {m['est_max_position_error']:.3f} m), "

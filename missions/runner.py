@@ -37,6 +37,7 @@ from companion.tick import OnboardTick
 from companion.vehicle import Vehicle
 from firmware_bridge.local import LocalBridge, LocalSim
 from missions.metrics import flight_metrics
+from missions.toss_metrics import toss_metrics
 from missions.scenario import Scenario, VehicleSpec
 from sitl.airframe import Airframe
 from sitl.body import G, RigidState
@@ -165,12 +166,29 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
         m["estimator"] = pilot.onboard.estimator_name
         m["airframe"] = vehicle.airframe.name
         m["onboard_us_per_step"] = 1e6 * pilot.compute_time / max(pilot.ticks, 1)  # the whole onboard tick
+        if is_thrown(pilot.spec):
+            # a thrown vehicle's crash is the toss's: contact tilted or sinking fast after the release
+            m.update(toss_metrics(log, vehicle.events, vehicle.airframe, _throw_timeline(pilot)))
         if stopped:
             m["stopped_at"] = stopped[0]
             m["diverged"] = True
             m["crashed"] = m["crashed"] or stopped[1] == vehicle.name
         metrics[vehicle.name] = m
     return RunResult(scenario, logs, metrics, events, wall, world.t)
+
+
+def is_thrown(spec) -> bool:
+    """The vehicle starts in a simulated hand that throws it (scenario `[vehicles.hand]` profile "throw")."""
+    hand = getattr(spec, "hand", None)
+    profile = hand.get("profile") if isinstance(hand, dict) else getattr(hand, "profile", None)
+    return profile == "throw"
+
+
+def _throw_timeline(pilot: Pilot) -> dict | None:
+    """The THROW mode's stage times (contract C), when the vehicle has that mode."""
+    mode = getattr(pilot.vehicle, "modes", {}).get("THROW")
+    timeline = getattr(mode, "timeline", None)
+    return dict(timeline) if timeline else None
 
 
 def _align(vehicle, pilot: Pilot, dt: float) -> None:

@@ -125,6 +125,10 @@ def cmd_run(args) -> int:
             written = _written("--plot", path, lambda: plot_flight(log, path, title=title,
                                                                     metrics_start=scenario.metrics_start))
             print(f"plot: {written}")
+            if "released_at" in result.metrics[name]:  # a thrown vehicle: Figs. 4.37-4.44 beside it
+                from missions.toss_plots import plot_toss
+                for extra in _written("--plot", path, lambda: plot_toss(log, result.metrics[name], path, title)):
+                    print(f"plot: {extra}")
     crashed = any(m["crashed"] for m in result.metrics.values())
     return 1 if crashed and args.fail_on_crash else 0
 
@@ -245,7 +249,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", nargs="?", metavar="SCENARIO", help="scenario TOML file or built-in name")
     run.add_argument("--json", metavar="OUT", help="write metrics as JSON")
     run.add_argument("--csv", metavar="OUT", help="write the time series as CSV (one file per vehicle)")
-    run.add_argument("--plot", metavar="OUT.png", help="write a PNG plot (3-D path, axes, quaternions, inputs)")
+    run.add_argument("--plot", metavar="OUT.png", help="write a PNG plot (3-D path, axes, quaternions, inputs); "
+                     "a thrown vehicle also gets OUT_timeline/_quaternion/_euler.png (docs/TOSS.md)")
     run.add_argument("--duration", type=positive_float, metavar="S",
                      help="override the scenario's duration, seconds (> 0, past the metrics window's start)")
     run.add_argument("--controller", metavar="NAME", help="override every vehicle's controller")

@@ -1,7 +1,7 @@
 """Figures of a hand toss in the thesis's style (Figs. 4.37-4.44) and of a toss campaign, headless.
 
 Same conventions as missions/plots.py (object-oriented matplotlib on the Agg canvas, no pyplot):
-- plot_toss_timeline: Fig. 4.37, the gates gamma_mu, gamma_a, gamma_R of the THROW mode
+- plot_toss_timeline (toss_timeline_figure builds the Figure; likewise below): Fig. 4.37, the gates gamma_mu, gamma_a, gamma_R of the THROW mode
   (log columns tm_THR_GMU, tm_THR_GA, tm_THR_GR) with the three instants "tossing detected /
   motors on", "free fall detected", "recovery achieved", above tilt, body rate and height;
 - plot_toss_quaternion: Figs. 4.38-4.41, q0..q3 against the desired attitude q_d through the tumble;
@@ -28,7 +28,8 @@ from missions.plots import _ACT, _QCOMP, _REF, _RC, CMP_FIGSIZE, _add_title, _al
     _euler_zyx_deg, _group, _layout, _legend_top, _not_logged, _save, _sign_continuous
 
 __all__ = ["plot_toss", "plot_toss_campaign", "plot_toss_euler", "plot_toss_quaternion", "plot_toss_timeline",
-           "toss_instants"]
+           "toss_campaign_figure", "toss_euler_figure", "toss_instants", "toss_quaternion_figure",
+           "toss_timeline_figure"]
 
 RELEASE_LEAD = 0.5  # s shown before the release
 AFTER_RECOVERY = 1.5  # s shown after the recovery
@@ -80,6 +81,11 @@ def _rel_time(log: Mapping, metrics: Mapping) -> tuple[np.ndarray, np.ndarray]:
 
 
 def plot_toss_timeline(log: Mapping, metrics: Mapping, path, title: str = "") -> pathlib.Path:
+    """Write toss_timeline_figure as a PNG; returns the path."""
+    return _save(toss_timeline_figure(log, metrics, title), path)
+
+
+def toss_timeline_figure(log: Mapping, metrics: Mapping, title: str = "") -> Figure:
     """Fig. 4.37: the gates and the three instants, over tilt, body rate and height (4 panels)."""
     t, mask = _rel_time(log, metrics)
     instants = toss_instants(metrics)
@@ -120,7 +126,7 @@ def plot_toss_timeline(log: Mapping, metrics: Mapping, path, title: str = "") ->
         _mark_instants(ax_z, instants)
         _add_title(fig, title)
         _layout(fig, bool(title))
-        return _save(fig, path)
+        return fig
 
 
 def _quaternions(log: Mapping) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -134,6 +140,11 @@ def _quaternions(log: Mapping) -> tuple[np.ndarray | None, np.ndarray | None]:
 
 
 def plot_toss_quaternion(log: Mapping, metrics: Mapping, path, title: str = "") -> pathlib.Path:
+    """Write toss_quaternion_figure as a PNG; returns the path."""
+    return _save(toss_quaternion_figure(log, metrics, title), path)
+
+
+def toss_quaternion_figure(log: Mapping, metrics: Mapping, title: str = "") -> Figure:
     """Figs. 4.38-4.41: q0..q3 of the attitude against q_d through the tumble (4 panels)."""
     t, mask = _rel_time(log, metrics)
     q, q_d = _quaternions(log)
@@ -159,10 +170,15 @@ def plot_toss_quaternion(log: Mapping, metrics: Mapping, path, title: str = "") 
         axes[-1].set_xlabel("t from release (s)")
         _add_title(fig, title)
         _layout(fig, bool(title))
-        return _save(fig, path)
+        return fig
 
 
 def plot_toss_euler(log: Mapping, metrics: Mapping, path, title: str = "") -> pathlib.Path:
+    """Write toss_euler_figure as a PNG; returns the path."""
+    return _save(toss_euler_figure(log, metrics, title), path)
+
+
+def toss_euler_figure(log: Mapping, metrics: Mapping, title: str = "") -> Figure:
     """Figs. 4.42-4.44: roll, pitch, yaw (Z-Y-X) of the attitude and of q_d (3 panels)."""
     t, mask = _rel_time(log, metrics)
     q, q_d = _quaternions(log)
@@ -188,7 +204,7 @@ def plot_toss_euler(log: Mapping, metrics: Mapping, path, title: str = "") -> pa
         axes[-1].set_xlabel("t from release (s)")
         _add_title(fig, title)
         _layout(fig, bool(title))
-        return _save(fig, path)
+        return fig
 
 
 def plot_toss(log: Mapping, metrics: Mapping, path, title: str = "") -> list[pathlib.Path]:
@@ -222,6 +238,11 @@ def _binned_rate(rows: Sequence[Mapping], key: str, bins: np.ndarray) -> tuple[n
 
 
 def plot_toss_campaign(rows: Sequence[Mapping], path, title: str = "", group: str = "method") -> pathlib.Path:
+    """Write toss_campaign_figure as a PNG; returns the path."""
+    return _save(toss_campaign_figure(rows, title, group), path)
+
+
+def toss_campaign_figure(rows: Sequence[Mapping], title: str = "", group: str = "method") -> Figure:
     """Four panels: success rate vs initial tilt, vs initial rate (per value of row[group]), the
     altitude-loss histogram of the successful throws, and the raw and feasible-throw success
     rates per group (method against baseline)."""
@@ -279,4 +300,4 @@ def plot_toss_campaign(rows: Sequence[Mapping], path, title: str = "", group: st
         _legend_top(ax_bar, ncol=2)
         _add_title(fig, title)
         _layout(fig, bool(title))
-        return _save(fig, path)
+        return fig

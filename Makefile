@@ -4,7 +4,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: demo test bench clean setup
+.PHONY: demo test bench toss clean setup
 
 setup: $(STAMP)
 
@@ -28,6 +28,13 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/python bench/sim_speed.py
+
+# The hand-toss campaign of docs/TOSS.md (4 airframes x thesis/baseline x TRIALS throws): rewrites its
+# tables and docs/toss/*.png; rows in $(OUT)/toss. Needs the simulated hand and the THROW mode.
+TRIALS ?= 1000
+toss: $(STAMP)
+	$(VENV)/bin/python bench/toss_feasibility.py --n 10000
+	$(VENV)/bin/python bench/toss_campaign.py --trials $(TRIALS) --out $(OUT)/toss
 
 clean:
 	rm -rf $(VENV) $(OUT) *.egg-info build sitl/_quadrotor_step.*.so

@@ -170,13 +170,18 @@ BENCH = {
     ".venv/bin/python bench/latency.py --sim-seconds 30 --repeat 3 --kinds fly --pin split":
         "--sim-seconds 1 --repeat 1 --kinds fly --pin split",
     ".venv/bin/python bench/realtime_jitter.py --seconds 20 --repeat 3": "--seconds 1 --warmup 1 --rates 250 --repeat 1",
+    ".venv/bin/python bench/toss_feasibility.py --n 10000": "--n 200 --delay 0.1",
+    ".venv/bin/python bench/toss_campaign.py --trials 1000":
+        "--trials 1 --airframes crazyflie --duration 2.5 --workers 1 --out {tmp} --doc {tmp}/TOSS.md "
+        "--figures {tmp}/figures",
 }
 # what each benchmark's table starts with (its header line)
 BENCH_TABLE = {
     "sim_speed.py": "physics steps/s", "quat_ops.py": "numpy/pure", "controller_cost.py": "us/update",
     "kalman_cost.py": "filterpy µs", "controllers.py": "wrote", "onboard_tick.py": "µs per frame",
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
-    "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us",
+    "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
+    "toss_campaign.py": "tables:",
 }
 
 # Commands that run to their end, as written, in the scratch directory (test_finishing_commands).
@@ -206,6 +211,7 @@ ELSEWHERE = {
 # What cannot run here, and why.  Keep it short.
 CANNOT_RUN = {
     "make test": "it is the whole suite, this file included (6-10 min); test_make_targets checks the target",
+    "make toss": "the full toss campaign (8000 trials, hours); its two benches run reduced in BENCH",
     "make setup": "it rebuilds the .venv the tests run from; test_make_targets checks the target",
     "pip install -e '.[dev]'": "make setup's install (above)",
     "pip install -e .": "make setup's install (above)",

@@ -161,10 +161,11 @@ class ModeManager:
             ctx.frame.home = tuple(state.p)  # home is where it armed, on the ground (PX4, ArduPilot)
         ctx.reset_references()
 
-    def start_scripted(self, name: str, **args) -> CommandResult:
-        """Armed at once, without the pre-arm checks, in mode `name` (a scripted run, in-process)."""
+    def start_scripted(self, name: str, preselect: bool = False, **args) -> CommandResult:
+        """Armed at once, without the pre-arm checks, in mode `name` (a scripted run, in-process);
+        preselect: asked for as a ground station asks (set_mode's preselect)."""
         self._arm(self.ctx.state)
-        result = self.set_mode(name, **args)
+        result = self.set_mode(name, preselect=preselect, **args)
         if not result.ok:
             self.disarm_now(f"Disarmed: {result.text}")
         return result

@@ -6,6 +6,7 @@ the mode manager (companion/mode_manager.py). Pure logic: no I/O, no clock.
     vehicle.firmware_alive(now); vehicle.gcs_heartbeat(now); vehicle.check_links(now)
     commands, out, ref = onboard.step(t, vehicle.reference, accel, gyro, mocap, truth, law=vehicle.attitude_law)
     result = vehicle.arm(); vehicle.takeoff(5.0); vehicle.land(); vehicle.rtl(); vehicle.set_mode("MISSION")
+    vehicle.fly_trajectory(trajectory); vehicle.start_in_mode("TAKEOFF")   # scripted, in-process runs
     vehicle.command(ModeCommand(...))          # a MAV_CMD some mode answers (NAV_TAKEOFF, DO_ORBIT, ...)
     vehicle.feed("offboard", now, sample)      # an input stream (offboard targets, ...)
     vehicle.set_mission(items); vehicle.start_mission()
@@ -258,12 +259,17 @@ class Vehicle:
 
     def set_mode(self, name: str) -> CommandResult:
         """Switch to a mode a ground station may select, by name (HOLD, MISSION, TAKEOFF, LAND, RTL, GUIDED)."""
+        mode, refused = self._selectable(name)
+        return refused or self.manager.set_mode(mode.NAME, preselect=True)
+
+    def _selectable(self, name: str):
+        """(the mode a ground station asks for by `name`, None) or (None, why it may not)."""
         mode = self.modes.get(str(name))
         if mode is None:
-            return self.ctx.deny(f"Mode {name} is not supported")
+            return None, self.ctx.deny(f"Mode {name} is not supported")
         if not mode.SELECTABLE:
-            return self.ctx.deny(f"Mode {mode.NAME} cannot be selected")
-        return self.manager.set_mode(mode.NAME, preselect=True)
+            return None, self.ctx.deny(f"Mode {mode.NAME} cannot be selected")
+        return mode, None
 
     def command(self, cmd: ModeCommand) -> CommandResult | None:
         """A MAV_CMD that a mode answers (None: no mode answers it)."""
@@ -305,6 +311,12 @@ class Vehicle:
     def fly_trajectory(self, trajectory) -> CommandResult:
         """Armed at once and flying `trajectory` (TRAJECTORY mode): the in-process runner's scripted flight."""
         return self.manager.start_scripted("TRAJECTORY", trajectory=trajectory)
+
+    def start_in_mode(self, name: str) -> CommandResult:
+        """Armed at once (no pre-arm checks), then mode `name` asked for as a ground station's
+        DO_SET_MODE asks: the in-process runner's scenario key `mode`."""
+        mode, refused = self._selectable(name)
+        return refused or self.manager.start_scripted(mode.NAME, preselect=True)
 
     def change_speed(self, speed: float) -> CommandResult:
         if not math.isfinite(speed) or speed <= 0.0:

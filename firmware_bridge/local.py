@@ -134,7 +134,9 @@ class LocalBridge(Bridge):
         """Set the motor commands (airframe rotor order, 0..1; zeros when disarmed) without
         answering: the caller steps the world itself (LocalSim.step)."""
         self.armed = bool(armed)
-        vehicle = self.sim.world.vehicles[self.index]
+        world = self.sim.world
+        vehicle = world.vehicles[self.index]
+        vehicle.set_armed(self.armed, world.t)  # a hand may wait for it (sitl/hand.py)
         vehicle.commands = list(commands) if armed else [0.0] * len(vehicle.commands)
 
     def answer(self, commands, armed: bool) -> None:

@@ -130,15 +130,20 @@ def cmd_run(args) -> int:
 
 
 def _validate_vehicles(scenario) -> None:
-    from companion.control import CONTROLLER_NAMES, vehicle_param_specs
+    from companion.control import CONTROLLER_NAMES
     from companion.params import ParamError, ParamSet
+    from missions.runner import mode_refusal
+    from missions.scenario import flight_param_specs
     for i, vehicle in enumerate(scenario.vehicles):
         if vehicle.controller not in CONTROLLER_NAMES:
             raise ConfigError(f"--controller: {vehicle.controller!r} is not one of {', '.join(CONTROLLER_NAMES)}")
         try:
-            ParamSet(vehicle_param_specs(vehicle.controller), vehicle.params)
+            ParamSet(flight_param_specs(vehicle.controller), vehicle.params)
         except ParamError as exc:
             raise ConfigError(f"vehicles[{i}] parameter {exc}") from None
+        refused = mode_refusal(vehicle.mode) if vehicle.mode is not None else None
+        if refused is not None:
+            raise ConfigError(f"{scenario.source}: vehicles[{i}].mode: {refused}")
 
 
 def cmd_scenarios(args) -> int:

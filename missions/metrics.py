@@ -6,6 +6,8 @@ torque norm the controller asked for (the mixer may deliver less: time_saturated
 crashed: the state went non-finite, or after lifting off the vehicle touched the ground
 upside-down-ish (tilt > 60 deg) or faster than CRASH_SPEED; diverged: position error
 above DIVERGED_ERROR at the end of the window.
+Ticks without a reference (motors off: disarmed, or a mode such as THROW waiting; the runner
+logs NaN there) are left out of every figure but `crashed`, which looks at the whole flight.
 Estimate error (est_*): the state the controller was given (columns est_*) against ground truth
 over the same window: RMS and max position error (m), RMS velocity error (m/s), RMS and max
 attitude error (deg, the angle of q_est* (x) q).  Zero when the controller flies on truth.
@@ -57,15 +59,22 @@ def settling_time(t: np.ndarray, err: np.ndarray, tolerance: float = SETTLE_TOLE
 
 
 def flight_metrics(log: dict, start: float, end: float, events=()) -> dict:
-    t = log["t"]
-    window = (t >= start - 1e-9) & (t <= end + 1e-9)
-    err = log["err"]
-    finite = bool(np.all(np.isfinite(err)))
     tilt = tilt_angles(log)
     speed = np.sqrt(log["v_x"] ** 2 + log["v_y"] ** 2 + log["v_z"] ** 2)
     contact = log["in_contact"] > 0.5
     airborne_once = np.cumsum(~contact) > 0
     bad_contact = contact & airborne_once & ((tilt > CRASH_TILT) | (speed > CRASH_SPEED))
+    max_tilt = float(np.degrees(np.max(tilt)))
+    # ticks with the motors off (no reference: disarmed, or a mode waiting) have no tracking error
+    has_ref = np.isfinite(log["ref_p_x"])
+    finite = bool(np.all(np.isfinite(log["err"][has_ref]))
+                  and all(np.all(np.isfinite(log[c])) for c in ("p_x", "p_y", "p_z")))
+    if not has_ref.all():
+        log = {k: v[has_ref] for k, v in log.items()}
+        tilt = tilt[has_ref]
+    t = log["t"]
+    window = (t >= start - 1e-9) & (t <= end + 1e-9)
+    err = log["err"]
     w_err = err[window] if window.any() else err
     rms = float(np.sqrt(np.mean(w_err ** 2))) if w_err.size else float("nan")
     att = attitude_errors(log)
@@ -76,11 +85,11 @@ def flight_metrics(log: dict, start: float, end: float, events=()) -> dict:
         "window": [float(start), float(end)],
         "rms_position_error": rms,
         "max_position_error": float(np.max(w_err)) if w_err.size else float("nan"),
-        "final_position_error": float(err[-1]),
-        "rms_attitude_error_deg": float(np.degrees(np.sqrt(np.mean(w_att ** 2)))),
-        "max_attitude_error_deg": float(np.degrees(np.max(w_att))),
+        "final_position_error": float(err[-1]) if err.size else float("nan"),
+        "rms_attitude_error_deg": float(np.degrees(np.sqrt(np.mean(w_att ** 2)))) if w_att.size else float("nan"),
+        "max_attitude_error_deg": float(np.degrees(np.max(w_att))) if w_att.size else float("nan"),
         "settling_time_s": settling_time(w_t, w_err) if finite else None,
-        "max_tilt_deg": float(np.degrees(np.max(tilt))),
+        "max_tilt_deg": max_tilt,
         "max_tilt_in_window_deg": float(np.degrees(np.max(tilt[window]))) if window.any() else float("nan"),
         "rms_thrust_n": float(np.sqrt(np.mean(log["thrust"][window] ** 2))) if window.any() else float("nan"),
         "rms_torque_nm": float(np.sqrt(np.mean(torque[window] ** 2))) if window.any() else float("nan"),

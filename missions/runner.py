@@ -5,7 +5,10 @@ The loop is the one the onboard process runs (companion/tick.py OnboardTick) beh
 sampled, the vehicle hears the ground targets, the estimator is updated, the mode manager flies
 the scenario's trajectory (TRAJECTORY mode, armed from t = 0, evaluated on every tick), the
 controller and mixer produce motor commands, and the world integrates until the next tick
-holding them.
+holding them.  A vehicle with the scenario key `mode` is instead armed at t = 0 (after the first
+tick has given the vehicle its state estimate) and put in that mode as a ground station's
+DO_SET_MODE would (Vehicle.start_in_mode); the mode flies from the next tick on.  Its parameters
+come from `[vehicles.params]` as the controller's and estimator's do.
 
 What the estimator is given (docs/estimation.md):
 - IMU (accelerometer, gyro) and magnetometer every tick; GPS fixes (converted to the local frame
@@ -30,7 +33,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from companion.control.base import RotorSpec, VehicleModel
-from companion.onboard import Onboard
+from companion.modes.registry import MODES
+from companion.onboard import Onboard, vehicle_params as onboard_params
 from companion import trajectories
 from companion.process import origin_params
 from companion.tick import OnboardTick
@@ -96,17 +100,40 @@ class Pilot:
     rows: list = field(default_factory=list)
     compute_time: float = 0.0
     ticks: int = 0
+    start_mode: str | None = None  # the scenario's `mode`, until the first tick arms the vehicle in it
+
+
+_ONBOARD_PARAMS = {p.name for p in onboard_params()}
+
+
+def mode_refusal(name: str) -> str | None:
+    """Why the runner cannot arm a vehicle in mode `name` (None: it can): it must be one a ground
+    station may select."""
+    selectable = [cls.NAME for cls in MODES if cls.SELECTABLE]
+    if name in selectable:
+        return None
+    return f"{name!r} is not a mode a ground station may select (one of {', '.join(selectable)})"
 
 
 def make_pilot(scenario: Scenario, spec: VehicleSpec, bridge: LocalBridge) -> Pilot:
-    """Onboard pipeline + vehicle for one scenario vehicle, flying its trajectory from t = 0."""
+    """Onboard pipeline + vehicle for one scenario vehicle, flying its trajectory from t = 0 (or
+    armed in its `mode` at the first tick)."""
+    params = spec.params or {}
+    onboard_values = {k: v for k, v in params.items() if k in _ONBOARD_PARAMS}
+    vehicle_values = {k: v for k, v in params.items() if k not in _ONBOARD_PARAMS}  # the flight logic's
     # the attitude and position loops run on every control tick unless the scenario sets their rates
-    params = {"LOOP_ATT_HZ": scenario.control_rate, **(spec.params or {})}
-    onboard = Onboard(vehicle_model(spec.airframe), spec.controller, spec.estimator, params)
-    vehicle = Vehicle(onboard.model, {"LOOP_POS_HZ": scenario.control_rate, **origin_params(scenario.origin)})
+    onboard = Onboard(vehicle_model(spec.airframe), spec.controller, spec.estimator,
+                      {"LOOP_ATT_HZ": scenario.control_rate, **onboard_values})
+    vehicle = Vehicle(onboard.model, {"LOOP_POS_HZ": scenario.control_rate, **origin_params(scenario.origin),
+                                      **vehicle_values})
     # no motion capture in the scenario: mocap/kalman fly on ground truth; ins never does
     use_truth = spec.mocap is None and spec.estimator != "ins"
     tick = OnboardTick(onboard, vehicle, use_truth=use_truth)
+    if spec.mode is not None:
+        refused = mode_refusal(spec.mode)
+        if refused is not None:
+            raise ValueError(f"{spec.name}: mode {refused}")
+        return Pilot(spec, onboard, vehicle, tick, bridge, start_mode=spec.mode)
     result = vehicle.fly_trajectory(make_trajectory(spec.trajectory, spec.airframe.mass))
     if not result.ok:
         raise ValueError(f"{spec.name}: {result.text}")
@@ -192,12 +219,23 @@ def _control_tick(pilot: Pilot, clock) -> None:
     frame = pilot.bridge.sense()
     started = clock()
     commands = pilot.tick.commands(frame)
+    if pilot.start_mode is not None:  # the first tick gave the vehicle its state: arm it in its mode
+        result = pilot.vehicle.start_in_mode(pilot.start_mode)
+        if not result.ok:
+            raise ValueError(f"{pilot.spec.name}: {result.text}")
+        pilot.start_mode = None
     pilot.compute_time += clock() - started
     pilot.ticks += 1
     pilot.bridge.hold(commands, pilot.vehicle.armed)
     onboard = pilot.onboard
     out, ref, state, truth = onboard.last_output, onboard.last_reference, onboard.last_state, frame.truth
     body = pilot.bridge.sim.world.vehicles[pilot.bridge.index].body
-    pilot.rows.append((frame.t, *truth.p, *truth.v, *truth.q, *truth.w, *ref.p, *ref.v, *ref.a, *out.q_d,
-                       *state.p, *state.v, *state.q, out.thrust, *out.torque, *out.force,
+    # motors off (no reference): the reference and output columns are NaN
+    ref_part = (*ref.p, *ref.v, *ref.a) if ref is not None else _NAN9
+    out_q, out_rest = (out.q_d, (out.thrust, *out.torque, *out.force)) if out is not None else (_NAN4, _NAN7)
+    pilot.rows.append((frame.t, *truth.p, *truth.v, *truth.q, *truth.w, *ref_part, *out_q,
+                       *state.p, *state.v, *state.q, *out_rest,
                        float(onboard.mixer.saturated), float(body.in_contact), *commands))
+
+
+_NAN4, _NAN7, _NAN9 = (math.nan,) * 4, (math.nan,) * 7, (math.nan,) * 9

@@ -8,7 +8,9 @@ Reference (`docs/scenarios.md`): `quatstack run --help-scenario` prints the sche
 One file, one schema, two owners: the world's part (origin, seed, duration, physics, wind, impulses,
 shoves, targets; per vehicle its airframe, initial state and sensors) is sitl/scenario.py's, so that
 the simulator reads a scenario without the flight stack; this module adds the flight part (per
-vehicle controller, params, trajectory, estimator; control rate and metrics window) on top.
+vehicle controller, params, trajectory or mode, estimator; control rate and metrics window) on top.
+A `mode` name is checked where the runner arms the vehicle (missions/runner.py mode_refusal), so
+that a scenario naming a mode this build lacks still loads (the simulator serves it either way).
 SCENARIO_DIR, builtin_scenarios and resolve_scenario_path are sitl.scenario's, re-exported here.
 """
 
@@ -20,12 +22,13 @@ from pathlib import Path
 from companion.control import CONTROLLER_NAMES, vehicle_param_specs
 from companion.estimator import ESTIMATORS
 from companion.params import ParamError, ParamSet
+from companion.vehicle import Vehicle
 from sitl import scenario as sitl_scenario
 from sitl.scenario import SCENARIO_DIR, builtin_scenarios, resolve_scenario_path
 from vocabulary.toml_schema import ConfigError, Field, ListOf, Table, check_known_keys, parse, read_toml
 
 __all__ = ["SCENARIO_DIR", "SCENARIO_SCHEMA", "TRAJECTORY_SCHEMAS", "VEHICLE_SCHEMA", "Scenario", "VehicleSpec",
-           "builtin_scenarios", "load_scenario", "resolve_scenario_path", "scenario_from_dict"]
+           "builtin_scenarios", "flight_param_specs", "load_scenario", "resolve_scenario_path", "scenario_from_dict"]
 
 TRAJECTORY_SCHEMAS = {
     "hover": {
@@ -84,6 +87,8 @@ FLIGHT_VEHICLE_SCHEMA = {
     "controller": Field(str, default="state_feedback", choices=CONTROLLER_NAMES, doc="controller name"),
     "params": Field(dict, default=None, doc="parameter overrides by name, e.g. CTL_FF_ACC = 0"),
     "trajectory": Field(dict, default=None, doc="reference generator; kind = " + " | ".join(TRAJECTORY_SCHEMAS)),
+    "mode": Field(str, default=None, doc="instead of the trajectory: armed at t = 0 in this flight mode, as a "
+                  "ground station's DO_SET_MODE asks (HOLD, TAKEOFF, THROW, ...; docs/modes.md)"),
     "estimator": Field(str, default="mocap", choices=tuple(ESTIMATORS),
                        doc="mocap: use motion-capture samples as they come (the thesis); "
                            "kalman: fuse them with the accelerometer; without [vehicles.mocap] both "
@@ -124,6 +129,7 @@ class VehicleSpec(sitl_scenario.SimVehicleSpec):
     controller: str
     params: dict
     trajectory: dict
+    mode: str | None  # armed in this mode at t = 0 instead of flying `trajectory`
     estimator: str
 
 
@@ -149,17 +155,28 @@ def _trajectory(data: dict | None, source: str, key: str) -> dict:
     return parse(data, TRAJECTORY_SCHEMAS[kind], source, key + ".")
 
 
+def flight_param_specs(controller: str) -> list:
+    """Every parameter `[vehicles.params]` may set: the controller's, the estimator's and the
+    flight logic's (the modes' own included)."""
+    specs = {p.name: p for p in vehicle_param_specs(controller)}
+    for p in Vehicle.PARAMS:
+        specs.setdefault(p.name, p)
+    return list(specs.values())
+
+
 def _vehicle(body: sitl_scenario.SimVehicleSpec, v: dict, source: str, key: str) -> VehicleSpec:
     params = v["params"] or {}
     try:
-        ParamSet(vehicle_param_specs(v["controller"]), params)
+        ParamSet(flight_param_specs(v["controller"]), params)
     except ParamError as exc:
         raise ConfigError(f"{source}: {key}.params.{exc}") from None
+    if v["mode"] is not None and v["trajectory"] is not None:
+        raise ConfigError(f"{source}: {key}.trajectory: not flown when `mode` is set (remove one of the two)")
     if v["estimator"] == "ins" and v["mocap"] is None and v["gps"] is None:
         raise ConfigError(f"{source}: {key}.estimator: 'ins' needs a position source: "
                           f"add [vehicles.gps] or [vehicles.mocap]")
     return VehicleSpec(**vars(body), controller=v["controller"], params=params,
-                       trajectory=_trajectory(v["trajectory"], source, f"{key}.trajectory"),
+                       trajectory=_trajectory(v["trajectory"], source, f"{key}.trajectory"), mode=v["mode"],
                        estimator=v["estimator"])
 
 

@@ -29,8 +29,10 @@ of 1 ms) of simulated time t, the server writes to the stack, in one write, HIL_
 
 HIL_ACTUATOR_CONTROLS from the stack sets the vehicle's motor commands: controls[k] (0..1, PX4
 quad-x order) drives rotor `airframe.px4_order()[k]`; `mode` without MAV_MODE_FLAG_SAFETY_ARMED
-(128) means motors off.  A message answers the last HIL_SENSOR when its time_usec is 0 or not
-older than that HIL_SENSOR's (PX4 stamps it with the lockstep clock, i.e. echoes it).
+(128) means motors off, and that flag is the arming state the world is told (SimVehicle.set_armed:
+a hand with `after_arming` waits for it).  A message answers the last HIL_SENSOR when its
+time_usec is 0 or not older than that HIL_SENSOR's (PX4 stamps it with the lockstep clock, i.e.
+echoes it).
 
 Lockstep (default): the world integrates past a sensor tick only when every *locked* stack has
 answered it, so a run is deterministic for a seed and as fast as the machine allows (`speed=X`
@@ -847,6 +849,7 @@ class HilServer:
         vehicle = self.world.vehicles[link.index]
         vehicle.commands = [0.0] * len(vehicle.commands)  # the stack is gone: motors off
         self._armed[link.index] = False
+        vehicle.set_armed(False, self.world.t)
         log.info("vehicle %d: flight stack disconnected; motors off", link.index)
         if link.pending:
             link.pending = False
@@ -892,6 +895,7 @@ class HilServer:
                 commands[rotor] = 0.0 if not u > 0.0 else (1.0 if u > 1.0 else u)  # NaN -> 0
         vehicle.commands = commands
         self._armed[i] = armed
+        vehicle.set_armed(armed, self.world.t)  # a hand may wait for it (sitl/hand.py)
         answers = time_usec == 0 or time_usec >= link.sent_time_us
         if self._stats and answers and link.stat_sent_ns:
             self._latency_ns[i].append(link.stat_rx_ns - link.stat_sent_ns)

@@ -29,6 +29,7 @@ from pathlib import Path
 from sitl.airframe import Airframe, load_airframe
 from sitl.body import RigidState
 from sitl.disturbances import Gust, Impulse, Shove, Wind
+from sitl.hand import PROFILES, make_hand
 from sitl.targets import GroundTarget
 from sitl.vec import from_euler
 from sitl.world import World, resting_height
@@ -38,7 +39,7 @@ SCENARIO_DIR = Path(__file__).resolve().parent.parent / "missions" / "scenarios"
 
 # The flight stack's keys (missions/scenario.py defines them; a test checks the two lists agree).
 FLIGHT_KEYS = ("control", "metrics")
-VEHICLE_FLIGHT_KEYS = ("controller", "params", "trajectory", "estimator")
+VEHICLE_FLIGHT_KEYS = ("controller", "params", "trajectory", "mode", "estimator")
 
 VEHICLE_SCHEMA = {
     "name": Field(str, default="", doc="label in logs and plots"),
@@ -90,6 +91,34 @@ VEHICLE_SCHEMA = {
         "rate": Field(float, default=10.0, unit="Hz", min=0.1, max=1000.0, doc="BATTERY_STATUS rate"),
     }, doc="flight battery (sitl/battery.py): drained by the rotors' power, reported as BATTERY_STATUS; "
            "the default pack suits the thesis quad and F450-class frames"),
+    "hand": Table({
+        "profile": Field(str, default="throw", choices=PROFILES, doc="what the hand does (docs/sitl.md, The hand)"),
+        "hold": Field(float, default=1.0, unit="s", min=0.0, doc="held still at the start before the action"),
+        "after_arming": Field(float, default=-1.0, unit="s", min=-1.0,
+                              doc=">= 0: the action starts this long after the flight stack arms instead "
+                                  "(a disarm before puts it off); < 0: after `hold`"),
+        "release_velocity": Field(("vec", 3), default=(0.5, 0.0, 4.0), unit="m/s",
+                                  doc="throw: velocity at release, inertial (z up)"),
+        "release_attitude_deg": Field(("vec", 3), default=None, unit="deg",
+                                      doc="throw: roll, pitch, yaw at release (default: attitude_deg)"),
+        "release_rates": Field(("vec", 3), default=(0.0, 0.0, 0.0), unit="rad/s", doc="throw: body rates at release"),
+        "push_duration": Field(float, default=0.0, unit="s", min=0.0, max=0.5,
+                               doc="throw: how long the push lasts, released at `position`; 0: chosen "
+                                   "(0.1-0.3 s) so the specific force peaks at push_peak_g"),
+        "push_peak_g": Field(float, default=3.0, unit="g", min=1.5, max=10.0,
+                             doc="throw: the automatic push's specific-force peak"),
+        "duration": Field(float, default=None, unit="s", min=0.1, max=3600.0,
+                          doc="carry (default 6, >= 4), shake (default 3), set_down (the lowering; default: "
+                              "as long as a 0.2 g peak takes)"),
+        "speed": Field(float, default=1.4, unit="m/s", min=0.0, max=3.0, doc="carry: walking speed"),
+        "frequency": Field(float, default=4.0, unit="Hz", min=0.5, max=20.0, doc="shake: frequency"),
+        "peak_g": Field(float, default=3.0, unit="g", min=1.0, max=10.0, doc="shake: specific-force peaks"),
+        "axis": Field(("vec", 3), default=(0.0, 0.0, 1.0), doc="shake: direction, inertial (z up)"),
+        "clearance": Field(float, default=0.03, unit="m", min=0.0, max=1.0,
+                           doc="set_down: let go this far above resting on the ground"),
+    }, optional=True, doc="a hand holds the vehicle (motors stopped) and throws, drops, carries, shakes or "
+                          "sets it down; the vehicle's position and attitude are the pose held (a throw's: "
+                          "at release)"),
 }
 
 VEHICLES_DOC = "one entry per vehicle"
@@ -165,6 +194,7 @@ class SimVehicleSpec:
     gps: dict | None
     baro: dict | None
     battery: dict
+    hand: dict | None = None  # the [vehicles.hand] table (sitl/hand.py make_hand builds it)
 
 
 @dataclass(kw_only=True)
@@ -208,11 +238,13 @@ def world_from_config(cfg: dict, source: str) -> WorldSpec:
         except ConfigError as exc:
             raise ConfigError(f"{source}: vehicles[{i}].airframe: {exc}") from None
         in_air = v["position"][2] > 0.0
+        if v["hand"] is not None:
+            _check_hand(v, airframe, source, f"vehicles[{i}]")
         vehicles.append(SimVehicleSpec(
             name=v["name"] or f"vehicle{i + 1}", airframe=airframe, position=v["position"],
             velocity=v["velocity"], attitude_deg=v["attitude_deg"], rates=v["rates"],
-            motors_spinning=in_air if v["motors_spinning"] is None else v["motors_spinning"],
-            imu=v["imu"], mocap=v["mocap"], gps=v["gps"], baro=v["baro"], battery=v["battery"]))
+            motors_spinning=(in_air and v["hand"] is None) if v["motors_spinning"] is None else v["motors_spinning"],
+            imu=v["imu"], mocap=v["mocap"], gps=v["gps"], baro=v["baro"], battery=v["battery"], hand=v["hand"]))
     for kind in ("impulses", "shoves"):
         for j, item in enumerate(cfg[kind]):
             if item["vehicle"] >= len(vehicles):
@@ -222,6 +254,23 @@ def world_from_config(cfg: dict, source: str) -> WorldSpec:
         name=cfg["name"] or Path(source).stem, description=cfg["description"], duration=cfg["duration"],
         seed=cfg["seed"], origin=cfg["origin"], dt=cfg["physics"]["dt"], wind=cfg["wind"], vehicles=vehicles,
         impulses=cfg["impulses"], shoves=cfg["shoves"], targets=cfg["targets"], source=source)
+
+
+def _check_hand(v: dict, airframe: Airframe, source: str, key: str) -> None:
+    """A vehicle in a hand starts held still, in the air, motors stopped; the hand's values agree."""
+    if v["motors_spinning"]:
+        raise ConfigError(f"{source}: {key}.motors_spinning: a vehicle in a hand starts with its motors stopped")
+    for name in ("velocity", "rates"):
+        if any(v[name]):
+            raise ConfigError(f"{source}: {key}.{name}: a vehicle in a hand starts still (the hand gives the "
+                              f"motion: hand.release_velocity, hand.release_rates)")
+    if v["position"][2] <= 0.0:
+        raise ConfigError(f"{source}: {key}.position: a vehicle in a hand is held above the ground "
+                          f"(position[2] > 0), got {v['position'][2]:g}")
+    try:
+        make_hand(v["hand"], v["position"], v["attitude_deg"], resting_height(airframe))
+    except ValueError as exc:
+        raise ConfigError(f"{source}: {key}.hand.{exc}") from None
 
 
 def world_from_dict(data: dict, source: str) -> WorldSpec:
@@ -253,7 +302,8 @@ def build_world(spec: WorldSpec) -> World:
             v.airframe, initial_state(v), v.name, imu=v.imu, mocap=v.mocap,
             gps={**v.gps, "origin": spec.origin} if v.gps is not None else None,
             baro={**v.baro, "origin_alt": spec.origin[2]} if v.baro is not None else None,
-            battery=v.battery)
+            battery=v.battery,
+            hand=make_hand(v.hand, v.position, v.attitude_deg, resting_height(v.airframe)) if v.hand else None)
         if v.motors_spinning:
             vehicle.body.spin_up(v.airframe.hover_command)
     world.impulses = [Impulse(**i) for i in spec.impulses]

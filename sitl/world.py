@@ -4,6 +4,10 @@ The world owns time.  `step()` advances one fixed physics step (1 kHz by default
 vehicle's last motor commands; whoever flies the vehicles (the in-process runner, or the HIL
 server of a later issue) sets `vehicle.commands` between steps.  Deterministic for a seed.
 
+A vehicle added with a hand (sitl/hand.py) is held by it: its body is a HeldBody that the hand
+moves until it lets go; `SimVehicle.armed_at` tells the hand when the flight stack armed (the
+bridges call `set_armed`).  Vehicles without a hand step exactly as before.
+
 `World(sleep=True)` (the default) lets built-in bodies that rest on the ground with their motors
 off fall asleep (sitl/quadrotor.py: no integration until a command, a force, wind or a shove
 wakes them); `sleep=False` integrates every body at every step.  JSBSim bodies never sleep.
@@ -18,6 +22,7 @@ from sitl.airframe import Airframe
 from sitl.battery import Battery
 from sitl.body import RigidState
 from sitl.disturbances import Impulse, Shove, Wind
+from sitl.hand import Hand, HeldBody
 from sitl.quadrotor import Quadrotor
 from sitl.sensors import Barometer, Gps, Imu, Mocap
 from sitl.targets import GroundTarget
@@ -53,9 +58,18 @@ class SimVehicle:
     baro: Barometer | None = None
     battery: Battery | None = None
     commands: list = field(default_factory=list)
-    events: list = field(default_factory=list)  # (t, "touchdown" | "liftoff")
+    events: list = field(default_factory=list)  # (t, "touchdown" | "liftoff" | "release")
+    hand: Hand | None = None  # holds the vehicle (body is then a HeldBody) until it lets go
+    armed_at: float | None = None  # world time at which the flight stack armed; None: disarmed
     was_in_contact: bool = False
     _change_since: float | None = None  # when the contact state started to differ
+
+    def set_armed(self, armed: bool, t: float) -> None:
+        """The flight stack's arming state at world time t (the bridges report every answer)."""
+        if not armed:
+            self.armed_at = None
+        elif self.armed_at is None:
+            self.armed_at = t
 
 
 class World:
@@ -77,8 +91,11 @@ class World:
 
     def add_vehicle(self, airframe: Airframe, state: RigidState | None = None, name: str = "",
                     imu: dict | None = None, mocap: dict | None = None, gps: dict | None = None,
-                    baro: dict | None = None, battery: dict | None = None) -> SimVehicle:
+                    baro: dict | None = None, battery: dict | None = None, hand: Hand | None = None) -> SimVehicle:
+        """A vehicle at `state` (default: resting at the origin), or held by `hand` at its start."""
         i = len(self.vehicles)
+        if hand is not None:
+            state = hand.profile.start.state
         state = state or RigidState(p=(0.0, 0.0, resting_height(airframe)))
         vehicle = SimVehicle(
             name=name or f"vehicle{i + 1}", airframe=airframe, body=make_body(airframe, state, self.dt, self.sleep),
@@ -87,7 +104,9 @@ class World:
             gps=Gps(self.sensor_seed(i, 2), **gps) if gps is not None else None,
             baro=Barometer(self.sensor_seed(i, 3), **baro) if baro is not None else None,
             battery=Battery(**battery) if battery is not None else None,
-            commands=[0.0] * len(airframe.rotors))
+            commands=[0.0] * len(airframe.rotors), hand=hand)
+        if hand is not None:
+            vehicle.body = HeldBody(vehicle.body, hand, vehicle, self.steps)
         vehicle.was_in_contact = vehicle.body.in_contact
         self.vehicles.append(vehicle)
         return vehicle

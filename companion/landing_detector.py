@@ -46,6 +46,16 @@ class LandingDetector:
         """A landing begins: the landed conditions must hold afresh."""
         self._timer = None
 
+    def held(self) -> None:
+        """Not flying, whatever the height: motors stopped in a hand (THROW waiting)."""
+        self.in_air = False
+        self._timer = None
+
+    def airborne(self) -> None:
+        """Flying, whatever the height: a thrown vehicle whose motors started (THROW)."""
+        self.in_air = True
+        self.took_off = True
+
     def lift(self, height: float, armed: bool, on_ground_mode: bool, velocity) -> None:
         """Update the in-air flag (armed in a flying mode above VEH_AIR_ALT; disarmed: falling or not)."""
         air = self.params["VEH_AIR_ALT"]

@@ -248,6 +248,14 @@ class Vehicle:
     def plan(self, t: float) -> None:
         self.manager.plan(t)
 
+    def mode_telemetry(self) -> dict[str, float]:
+        """Every mode's telemetry (companion/modes/base.py): a mode that was never entered has none,
+        and one that handed over keeps its last values (THROW's stages)."""
+        out: dict[str, float] = {}
+        for mode in self.modes.values():
+            out.update(mode.telemetry())
+        return out
+
     # ---------------------------------------------------------------- commands
 
     def arm(self, force: bool = False) -> CommandResult:

@@ -39,12 +39,13 @@ from companion.control.common import COMMON_PARAMS, G, ForceToAttitude, mass_sca
 from companion.params import Param, ParamSet, diag_params
 from companion.reference import attitude_error
 
-__all__ = ["SlidingMode", "spherical_saturation", "PARAMS", "ARDRONE2_INERTIA"]
+__all__ = ["SlidingMode", "spherical_saturation", "PARAMS", "ARDRONE2_INERTIA", "ARDRONE2_MASS", "ardrone2_scale"]
 
 # J of sitl/airframes/ardrone2.toml (kg m^2; Paparazzi's simple_ardrone2.xml converted): the
 # vehicle Table 4.4's attitude gains were flown on.  Written here as constants so that the
 # companion does not read the simulator's airframe files.
 ARDRONE2_INERTIA = (0.006779, 0.006779, 0.013558)
+ARDRONE2_MASS = 0.42  # kg, the same airframe (indoor hull): the vehicle of the toss gains (§4.3)
 
 # Clip for errors (m, m/s) and rates (rad/s) before use: far beyond any flight, small enough
 # that products with any sane gain stay finite (no inf - inf from absurd finite inputs).
@@ -67,6 +68,14 @@ def spherical_saturation(k):
     else:
         f = _TWO_PI * atan(n) / n  # (3.99)
     return (kx * f, ky * f, kz * f)
+
+
+def ardrone2_scale(model: VehicleModel, enabled: bool) -> tuple[tuple[float, float, float], float]:
+    """The CTL_SCALE rule for gains tuned on the AR.Drone 2: per-axis J_i / J_ardrone2,i for the
+    torque terms outside Gamma, and m / m_ardrone2 for force terms; (1, 1, 1), 1 when off."""
+    if not enabled:
+        return (1.0, 1.0, 1.0), 1.0
+    return tuple(j / ja for j, ja in zip(model.inertia, ARDRONE2_INERTIA)), model.mass / ARDRONE2_MASS
 
 
 def _gamma(kx, ky, kz):
@@ -131,7 +140,7 @@ class SlidingMode:
         p, model = self.params, self.model
         on = bool(p["CTL_SCALE"])
         # Attitude: relative to the AR.Drone 2 (Table 4.4's vehicle), only outside Gamma.
-        js = tuple(j / ja for j, ja in zip(model.inertia, ARDRONE2_INERTIA)) if on else (1.0, 1.0, 1.0)
+        js, _ = ardrone2_scale(model, on)
         ms = mass_scale(model, on)
         self.kd1 = scaled(p.vec("SM_KD1"), js)
         self.ramp = scaled((p["SM_RAMP"],) * 3, js)  # per axis: A_r diag(J/J_ardrone2)

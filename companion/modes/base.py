@@ -47,6 +47,9 @@ Methods (all optional but `run`); times are the flight clock t (s) unless said, 
     attitude(t, state, ref, dt, controller) -> AttitudeOverride | None   (OVERRIDES_ATTITUDE)
     command(cmd: ModeCommand) -> CommandResult   a MAV_CMD of COMMANDS
     on_input(stream, now, sample) / on_input_lost(stream, now)   INPUTS (now: link clock)
+    telemetry() -> dict[str, float]          values a ground station is sent (NAMED_VALUE_FLOAT, or
+                                             NAMED_VALUE_INT for an int; names of at most 10
+                                             characters) and the runner logs (tm_<name>); {}: none
 """
 
 from __future__ import annotations
@@ -161,3 +164,6 @@ class Mode:
 
     def on_input_lost(self, stream: str, now: float) -> None:
         pass
+
+    def telemetry(self) -> dict[str, float]:
+        return {}

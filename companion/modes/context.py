@@ -1,6 +1,7 @@
 """What a flight mode may use: the mode context (`self.ctx` of every mode).
 
     ctx.params[NAME]                      every vehicle parameter (the mode's own PARAMS included)
+    ctx.model                             the vehicle model (mass, inertia, rotors: companion/control/base.py)
     ctx.t, ctx.now, ctx.state             flight clock, link clock, the last estimate (VehicleState)
     ctx.health, ctx.contacts, ctx.frame   sensor/link health, the systems heard, the local frame
     ctx.home, ctx.in_air, ctx.mission     home (local, m), flying or not, the stored mission
@@ -60,6 +61,7 @@ PARAMS = [
 class ModeContext:
     def __init__(self, model: VehicleModel, params, manager):
         self.params = params
+        self.model = model
         self.hover_thrust = model.mass * G
         self.max_thrust = model.max_rotor_thrust * len(model.rotors)
         self.t = 0.0
@@ -88,7 +90,8 @@ class ModeContext:
 
     @property
     def detector(self):
-        """The landing detector (companion/landing_detector.py): `restart()` when a landing begins."""
+        """The landing detector (companion/landing_detector.py): `restart()` when a landing begins;
+        `held()` / `airborne()` when a mode knows better than the height (a vehicle thrown by hand)."""
         return self._manager.detector
 
     @property

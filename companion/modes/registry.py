@@ -13,6 +13,7 @@ from companion.modes.mission import MissionMode
 from companion.modes.orbit import Orbit
 from companion.modes.rtl import ReturnToLaunch
 from companion.modes.takeoff import Takeoff
+from companion.modes.throw import Throw
 from companion.modes.trajectory import Trajectory
 
 MODES = (
@@ -27,4 +28,5 @@ MODES = (
     ReturnToLaunch,
     Descend,
     Trajectory,
+    Throw,
 )

@@ -10,8 +10,10 @@ Trial i draws its throw from random.Random(seed + i) (missions/toss_feasibility.
 default distribution) and uses seed + i as the world seed, so every airframe and both methods
 (THROW parameter TH_METHOD: 0 thesis, 1 baseline) fly the same throws.  The vehicle is held at
 its release attitude at `position` = (0, 0, release height) in a simulated hand (profile
-"throw", held HOLD s, the hand's default push) and armed in THROW at t = 0; `--scenario BASE.toml` replaces the
-built-in base (vehicle 0's airframe, position, attitude, hand and TH_METHOD are set per trial).
+"throw", the base's hold or HOLD s, the hand's default push) and armed in THROW at t = 0.  The base
+scenario is missions/scenarios/toss.toml (`--scenario BASE.toml` replaces it); vehicle 0's airframe,
+position, attitude, hand release and TH_METHOD are set per trial, the rest (controller, estimator,
+sensors, other parameters) is the base's.
 
 Outputs: OUT/rows.json and OUT/rows.csv (one row per trial: the toss metrics of
 missions/toss_metrics.py, the drawn throw, airframe, method, trial, seed, success), the section
@@ -52,22 +54,7 @@ GOAL_FEASIBLE_RECOVERY = 99.5  # % of the feasible throws, thesis method
 GOAL_MEDIAN_LOSS = 0.5  # m
 BEGIN, END = "<!-- toss-campaign:begin -->", "<!-- toss-campaign:end -->"
 
-BASE_SCENARIO = {
-    "name": "toss_campaign",
-    "description": "one default throw (bench/toss_campaign.py)",
-    "duration": DURATION,
-    "vehicles": [{
-        "airframe": "ardrone2",
-        "position": [0.0, 0.0, 1.4],
-        "motors_spinning": False,
-        "controller": "sliding_mode",
-        "estimator": "ins",
-        "mocap": {"rate": 100.0},  # a lab with motion capture, as the thesis's; the detector uses the IMU only
-        "mode": "THROW",
-        "params": {},
-        "hand": {"profile": "throw"},
-    }],
-}
+BASE_SCENARIO = ROOT / "missions" / "scenarios" / "toss.toml"  # the shipped toss: THROW, hand, ins on IMU/GPS/baro
 
 
 def throw_of(seed: int):
@@ -80,10 +67,13 @@ def trial_scenario(base: dict, airframe: str, method: int, seed: int, duration: 
     data = copy.deepcopy(base)
     data["seed"] = seed
     data["duration"] = duration or data.get("duration", DURATION)
+    if "metrics" in data:  # a shortened trial still opens its metrics window
+        data["metrics"] = {**data["metrics"], "start": min(data["metrics"].get("start", 0.0), data["duration"])}
     v = data["vehicles"][0]
     attitude = [math.degrees(a) for a in euler_zyx(throw.attitude)]
-    v.update(airframe=airframe, position=[0.0, 0.0, throw.height], attitude_deg=attitude, motors_spinning=False,
-             mode=v.get("mode", "THROW"))
+    v.update(airframe=airframe, position=[0.0, 0.0, throw.height], attitude_deg=attitude, mode="THROW")
+    for still in ("velocity", "rates", "motors_spinning", "trajectory"):  # the hand gives the motion
+        v.pop(still, None)
     v["params"] = {**v.get("params", {}), "TH_METHOD": float(method)}
     v["hand"] = {"hold": HOLD, **v.get("hand", {}), "profile": "throw", "release_velocity": list(throw.velocity),
                  "release_attitude_deg": attitude, "release_rates": list(throw.rates)}
@@ -104,9 +94,17 @@ def run_trial(job: tuple) -> dict:
     from missions.runner import run_scenario
     from missions.scenario import scenario_from_dict
     scenario = scenario_from_dict(trial_scenario(base, airframe, method, seed, duration), f"toss trial {trial}")
-    result = run_scenario(scenario)
-    metrics = next(iter(result.metrics.values()))
-    row = {k: v for k, v in metrics.items() if not isinstance(v, (list, dict))}
+    try:
+        result = run_scenario(scenario)
+    except ValueError as exc:  # the vehicle refused the mode (e.g. a method this build lacks): a failed trial
+        from missions.toss_feasibility import toss_feasibility
+        from sitl.airframe import load_airframe
+        bound = toss_feasibility(throw_of(seed), load_airframe(airframe))  # from the drawn throw
+        row = {"error": str(exc), "recovered": False, "crashed": False, "feasible": bound.feasible,
+               "feasible_margin": bound.margin}
+    else:
+        metrics = next(iter(result.metrics.values()))
+        row = {k: v for k, v in metrics.items() if not isinstance(v, (list, dict))}
     row.update(throw_columns(seed), airframe=airframe, method=METHODS[method], trial=trial, seed=seed)
     row["success"] = bool(row.get("recovered")) and not row.get("crashed")
     return row
@@ -136,6 +134,8 @@ def run_campaign_rows(base: dict, airframes, trials: int, seed: int, workers: in
                 ok = 100.0 * sum(r["success"] for r in rows) / k
                 print(f"\r{k}/{len(jobs)} trials, {rate:.1f}/s, success {ok:.1f} %", end="", file=sys.stderr)
     print(file=sys.stderr)
+    for error in sorted({r["error"] for r in rows if r.get("error")}):
+        print(f"toss_campaign: trials not flown: {error}", file=sys.stderr)
     return rows
 
 
@@ -154,6 +154,8 @@ def _median(values) -> str:
 def failure_cause(row: dict) -> str:
     if row["success"]:
         return "recovered"
+    if row.get("error"):
+        return "refused to run"
     if "stage_launched" in row and row["stage_launched"] is None:  # the detector never fired
         return "never detected"
     if row.get("crashed"):
@@ -198,8 +200,9 @@ def tables(rows: list[dict], trials: int, seed: int) -> str:
                    f"{count(False, False)} | {goal} |")
     out += ["", "Why throws fail (feasible throws only; infeasible ones are beyond any controller):", "",
             "| airframe | method | crashed before upright | crashed after upright (too low) | not recovered by the end "
-            "| never detected |", "|---|---|---|---|---|---|"]
-    causes = ("crashed before upright", "crashed after upright (too low)", "not recovered by the end", "never detected")
+            "| never detected | refused to run |", "|---|---|---|---|---|---|---|"]
+    causes = ("crashed before upright", "crashed after upright (too low)", "not recovered by the end", "never detected",
+              "refused to run")
     for (af, method), rs in sorted(by.items()):
         tally = [sum(failure_cause(r) == c for r in rs if r.get("feasible")) for c in causes]
         out.append(f"| {af} | {method} | " + " | ".join(map(str, tally)) + " |")
@@ -223,7 +226,7 @@ def worst_failures(rows: list[dict], per_airframe: int = 2) -> list[dict]:
     out = []
     for af in sorted({r["airframe"] for r in rows}):
         failed = [r for r in rows if r["airframe"] == af and r["method"] == "thesis" and r.get("feasible")
-                  and not r["success"]]
+                  and not r["success"] and not r.get("error")]
         out += sorted(failed, key=lambda r: -r["feasible_margin"])[:per_airframe]
     return out
 
@@ -271,18 +274,15 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="trial i uses seed + i (default 0)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)")
     parser.add_argument("--airframes", nargs="+", default=list(AIRFRAMES), choices=AIRFRAMES)
-    parser.add_argument("--scenario", type=Path, help="base scenario TOML (default: the built-in base)")
+    parser.add_argument("--scenario", type=Path, help="base scenario TOML (default missions/scenarios/toss.toml)")
     parser.add_argument("--duration", type=float, help=f"simulated s per trial (default: the base's, {DURATION:g})")
     parser.add_argument("--out", type=Path, default=ROOT / "out" / "toss", help="rows.json / rows.csv here")
     parser.add_argument("--doc", type=Path, default=ROOT / "docs" / "TOSS.md", help="document to fill in")
     parser.add_argument("--figures", type=Path, default=ROOT / "docs" / "toss", help="figure directory")
     parser.add_argument("--from-rows", type=Path, help="skip the runs: tables and figures from this rows.json")
     args = parser.parse_args(argv)
-    if args.scenario:
-        from vocabulary.toml_schema import read_toml
-        base = read_toml(args.scenario)
-    else:
-        base = BASE_SCENARIO
+    from vocabulary.toml_schema import read_toml
+    base = read_toml(args.scenario or BASE_SCENARIO)
     if args.from_rows:
         rows = json.loads(args.from_rows.read_text())
         trials = max(r["trial"] for r in rows) + 1

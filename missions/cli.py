@@ -21,8 +21,8 @@ SCENARIO is a path to a TOML file or the name of a built-in scenario (`quatstack
 The summary reports RMS / max position error over the scenario's [metrics] window, the peak
 tilt and whether the vehicle crashed. --csv writes one row per control step: ground truth
 (p, v, q, w), reference (ref_p, ref_v, ref_a, ref_q = desired attitude), the estimate the
-controller used (est_*), thrust, torques and motor commands (u_i). Frames: x north, y west,
-z up; q body->inertial, scalar first. `quatstack run --help-scenario` lists every key.
+controller used (est_*), thrust, torques, motor commands (u_i) and the flight modes' telemetry
+(tm_*: THROW's stage and gates). Frames: x north, y west, z up; q body->inertial, scalar first. `quatstack run --help-scenario` lists every key.
 """
 
 

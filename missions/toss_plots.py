@@ -2,8 +2,9 @@
 
 Same conventions as missions/plots.py (object-oriented matplotlib on the Agg canvas, no pyplot):
 - plot_toss_timeline (toss_timeline_figure builds the Figure; likewise below): Fig. 4.37, the gates gamma_mu, gamma_a, gamma_R of the THROW mode
-  (log columns tm_THR_GMU, tm_THR_GA, tm_THR_GR) with the three instants "tossing detected /
-  motors on", "free fall detected", "recovery achieved", above tilt, body rate and height;
+  (log columns tm_THR_GMU, tm_THR_GA, tm_THR_GR) with the instants "tossing detected", "motors on"
+  (the same instant when the motors start at the launch), "free fall detected" and "recovery
+  achieved" (THROW's timeline), above tilt, body rate and height;
 - plot_toss_quaternion: Figs. 4.38-4.41, q0..q3 against the desired attitude q_d through the tumble;
 - plot_toss_euler: Figs. 4.42-4.44, roll, pitch, yaw (Z-Y-X, (3.51)) of q and q_d;
 - plot_toss: the three above beside a flight figure, for `quatstack run --plot`;
@@ -41,7 +42,7 @@ RATE_BINS = np.arange(0.0, 721.0, 120.0)  # deg/s
 _GATES = (("tm_THR_GMU", "$\\gamma_\\mu$ (motors)", "tab:red"),
           ("tm_THR_GA", "$\\gamma_a$ (free fall)", "tab:blue"),
           ("tm_THR_GR", "$\\gamma_R$ (recovery)", "tab:green"))
-_INSTANT_STYLE = {"tossing detected / motors on": ("tab:red", "--"),
+_INSTANT_STYLE = {"tossing detected": ("tab:red", "--"), "motors on": ("tab:orange", "--"),
                   "free fall detected": ("tab:blue", "-."),
                   "recovery achieved": ("tab:green", ":")}
 
@@ -53,7 +54,7 @@ def toss_instants(metrics: Mapping) -> list[tuple[float, str]]:
             if metrics.get(key) is not None:
                 return float(metrics[key])
         return None
-    found = [(pick("stage_motors_on", "stage_launched"), "tossing detected / motors on"),
+    found = [(pick("stage_launched"), "tossing detected"), (pick("stage_motors_on"), "motors on"),
              (pick("stage_free_fall"), "free fall detected"),
              (pick("stage_recovered", "t_recovered"), "recovery achieved")]
     return [(t, label) for t, label in found if t is not None]

@@ -201,8 +201,7 @@ def test_toss_figures_are_written_with_their_panels(tmp_path):
     log["tm_THR_GA"] = np.where((t > 1.0) & (t < 1.5), 0.0, 1.0)
     log["tm_THR_GR"] = np.tanh(2 * np.clip(t - 1.5, 0, None))
     m = tm.toss_metrics(log, RELEASE, timeline={"motors_on": 0.92, "free_fall": 1.02, "recovered": 2.1})
-    assert [label for _, label in toss_instants(m)] == [
-        "tossing detected / motors on", "free fall detected", "recovery achieved"]
+    assert [label for _, label in toss_instants(m)] == ["motors on", "free fall detected", "recovery achieved"]
     assert len(toss_timeline_figure(log, m).axes) == 4
     assert len(toss_quaternion_figure(log, m).axes) == 4
     assert len(toss_euler_figure(log, m).axes) == 3
@@ -223,3 +222,38 @@ def test_campaign_summary(tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
     with pytest.raises(ValueError):
         toss_campaign_figure([])
+
+
+# ------------------------------------------------------------------------------ in the runner and the CLI
+
+
+def test_a_thrown_vehicle_gets_toss_metrics_and_the_mode_telemetry_in_its_log():
+    from missions.runner import run_scenario
+    from missions.scenario import load_scenario
+    scenario = load_scenario("toss")  # ardrone2 released at [170, 20, 0] deg, rates (2, -3, 6) rad/s
+    result = run_scenario(scenario, duration=2.5)
+    name = scenario.vehicles[0].name
+    m, log = result.metrics[name], result.logs[name]
+    (release,) = [t for t, e in result.events[name] if e == "release"]
+    assert m["released_at"] == release > 1.0  # the hand throws 1 s after arming
+    assert m["initial_tilt_deg"] == pytest.approx(math.degrees(math.acos(math.cos(math.radians(170))
+                                                                         * math.cos(math.radians(20)))), abs=1.0)
+    assert m["initial_rate_dps"] == pytest.approx(math.degrees(7.0), abs=2.0)
+    assert m["release_height"] == pytest.approx(1.5, abs=0.02)
+    assert isinstance(m["feasible"], bool) and math.isfinite(m["feasible_margin"])
+    assert m["stage_launched"] is not None and m["stage_launched"] < m["stage_free_fall"]
+    for column in ("tm_THR_STAGE", "tm_THR_GMU", "tm_THR_GA", "tm_THR_GR"):
+        assert column in log and log[column].size == log["t"].size
+    held = log["t"] < release - 0.5
+    assert np.all(log["tm_THR_STAGE"][held] == 1.0)  # waiting in the hand
+    assert np.nanmax(log["tm_THR_GMU"]) > 0.5
+
+
+def test_quatstack_run_plot_of_a_toss_writes_the_toss_figures(tmp_path, capsys):
+    from missions.cli import main
+    assert main(["run", "toss", "--duration", "5.5", "--quiet", "--plot", str(tmp_path / "toss.png")]) == 0
+    out = capsys.readouterr().out
+    assert "\n    toss: " in out and " lost " in out  # the summary's toss line
+    for stem in ("toss", "toss_timeline", "toss_quaternion", "toss_euler"):
+        path = tmp_path / f"{stem}.png"
+        assert f"plot: {path}" in out and path.stat().st_size > 10_000

@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from missions.cli_parser import OneLineErrorParser, positive_float
+from missions.cli_parser import OneLineErrorParser, param_assignment, positive_float, seed
 from vocabulary.toml_schema import ConfigError
 
 RUN_EPILOG = """\
@@ -23,17 +23,10 @@ tilt and whether the vehicle crashed. --csv writes one row per control step: gro
 (p, v, q, w), reference (ref_p, ref_v, ref_a, ref_q = desired attitude), the estimate the
 controller used (est_*), thrust, torques and motor commands (u_i). Frames: x north, y west,
 z up; q body->inertial, scalar first. `quatstack run --help-scenario` lists every key.
+With --trial SEED, a scenario with a [campaign] table flies the trial of that seed (the `seed`
+column of `quatstack campaign`'s rows), with the same --controller / --param as the campaign:
+it prints that trial's row, and --json holds it as "trial_row" (docs/campaigns.md).
 """
-
-
-def _parse_param(text: str) -> tuple[str, float]:
-    name, sep, value = text.partition("=")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
-    try:
-        return name.strip().upper(), float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{name}: value {value!r} is not a number") from None
 
 
 def _check_writable(option: str, path) -> None:
@@ -93,8 +86,16 @@ def cmd_run(args) -> int:
     if args.scenario is None:
         print("quatstack run: error: SCENARIO is required", file=sys.stderr)
         return 2
-    scenario = load_scenario(args.scenario)
     overrides = dict(args.param or [])
+    campaign = trial = None
+    if args.trial is not None:
+        if args.duration is not None:
+            raise ConfigError("--duration: not with --trial (a trial replays its campaign's scenario as it is)")
+        from missions.campaign import load_campaign, trial_scenario
+        campaign = load_campaign(args.scenario, args.controller, overrides)
+        scenario, trial = trial_scenario(campaign, args.trial)
+    else:
+        scenario = load_scenario(args.scenario)
     for vehicle in scenario.vehicles:
         if args.controller is not None:
             vehicle.controller = args.controller
@@ -110,8 +111,11 @@ def cmd_run(args) -> int:
     result = run_scenario(scenario, duration=args.duration, progress=progress)
     progress.close()
     print_summary(result)
+    extra = {}
+    if campaign is not None:
+        extra["trial_row"] = _print_trial(campaign, args.trial, trial, result)
     if args.json:
-        print(f"metrics: {_written('--json', args.json, lambda: write_json(result, args.json))}")
+        print(f"metrics: {_written('--json', args.json, lambda: write_json(result, args.json, extra))}")
     if args.csv:
         for path in _written("--csv", args.csv, lambda: write_csv(result, args.csv)):
             print(f"time series: {path}")
@@ -127,6 +131,16 @@ def cmd_run(args) -> int:
             print(f"plot: {written}")
     crashed = any(m["crashed"] for m in result.metrics.values())
     return 1 if crashed and args.fail_on_crash else 0
+
+
+def _print_trial(campaign, trial_seed: int, values: dict, result) -> dict:
+    """The campaign row of a replayed trial (its index unknown: `trial` is None), printed."""
+    from missions.campaign import TrialSpec, drawn_columns, trial_row
+    row = trial_row(campaign, TrialSpec(None, trial_seed), values, next(iter(result.metrics.values())))
+    drawn = ", ".join(f"{k} = {v:.6g}" if isinstance(v, float) else f"{k} = {v}"
+                      for k, v in drawn_columns(campaign, values).items())
+    print(f"  trial seed {trial_seed}: {'success' if row['success'] else 'FAILURE'} ({campaign.success}); {drawn}")
+    return row
 
 
 def _validate_vehicles(scenario) -> None:
@@ -249,8 +263,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=positive_float, metavar="S",
                      help="override the scenario's duration, seconds (> 0, past the metrics window's start)")
     run.add_argument("--controller", metavar="NAME", help="override every vehicle's controller")
-    run.add_argument("--param", action="append", type=_parse_param, metavar="NAME=VALUE",
+    run.add_argument("--param", action="append", type=param_assignment, metavar="NAME=VALUE",
                      help="override a parameter on every vehicle (repeatable); `quatstack params` lists them")
+    run.add_argument("--trial", type=seed, metavar="SEED",
+                     help="fly the trial of this seed of the scenario's [campaign] (`quatstack campaign` rows)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--fail-on-crash", action="store_true", help="exit 1 if any vehicle crashed")
     run.add_argument("--help-scenario", action="store_true", help="print every scenario key and exit")
@@ -303,12 +319,13 @@ def build_parser() -> argparse.ArgumentParser:
                       help="mission file (.plan or QGC WPL 110)")
     demo.set_defaults(func=cmd_demo)
 
-    from missions import companion_cli, fc_emulator, gcs_cli
+    from missions import campaign_cli, companion_cli, fc_emulator, gcs_cli
     from sitl import cli as sitl_cli
     sitl_cli.add_parser(sub)
     companion_cli.add_parser(sub)
     gcs_cli.add_parser(sub)
     fc_emulator.add_parser(sub)
+    campaign_cli.add_parser(sub)
     return parser
 
 

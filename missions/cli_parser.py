@@ -31,6 +31,31 @@ def positive_float(text: str) -> float:
     return value
 
 
+def param_assignment(text: str) -> tuple[str, float]:
+    """argparse type: NAME=VALUE of a parameter; (NAME upper-cased, VALUE)."""
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        return name.strip().upper(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{name}: value {value!r} is not a number") from None
+
+
+def count(text: str) -> int:
+    """argparse type: a whole number >= 1 (trials, workers)."""
+    if not (text.isascii() and text.isdigit()) or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number >= 1")
+    return int(text)
+
+
+def seed(text: str) -> int:
+    """argparse type: a random seed, a whole number 0 .. 2**63 - 1 (what a TOML integer holds)."""
+    if not (text.isascii() and text.isdigit()) or int(text) >= 2 ** 63:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a seed (a whole number 0 .. 2**63 - 1)")
+    return int(text)
+
+
 def system_id(text: str) -> int:
     """argparse type: a MAVLink system id, 1..255."""
     if not text.isdigit() or not 1 <= int(text) <= 255:

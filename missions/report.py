@@ -49,7 +49,7 @@ def _clean(value):
     return value
 
 
-def write_json(result, path) -> Path:
+def write_json(result, path, extra: dict | None = None) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     doc = {
@@ -60,6 +60,7 @@ def write_json(result, path) -> Path:
         "wall_time_s": result.wall_time,
         "vehicles": result.metrics,
         "events": {k: [[t, e] for t, e in v] for k, v in result.events.items()},
+        **(extra or {}),
     }
     path.write_text(json.dumps(_clean(doc), indent=2) + "\n")
     return path

@@ -20,6 +20,8 @@ from pathlib import Path
 from companion.control import CONTROLLER_NAMES, vehicle_param_specs
 from companion.estimator import ESTIMATORS
 from companion.params import ParamError, ParamSet
+from missions.campaign_draws import DIST_DOC, parse_draws
+from missions.campaign_plots import SUMMARY_PLOTS
 from sitl import scenario as sitl_scenario
 from sitl.scenario import SCENARIO_DIR, builtin_scenarios, resolve_scenario_path
 from vocabulary.toml_schema import ConfigError, Field, ListOf, Table, check_known_keys, parse, read_toml
@@ -99,6 +101,20 @@ FLIGHT_SCHEMA = {
         "start": Field(float, default=0.0, unit="s", min=0.0, doc="metrics window start"),
         "end": Field(float, default=-1.0, unit="s", doc="metrics window end (-1: end of run)"),
     }, doc="which part of the flight is scored"),
+    "campaign": Table({
+        "trials": Field(int, default=100, min=1, doc="how many trials when `quatstack campaign` is given no --trials"),
+        "success": Field(str, default="not crashed", doc="when a trial succeeds, on vehicle 0's metrics: METRIC | "
+                                                        "not METRIC | METRIC < NUMBER (or <=, >, >=)"),
+        "draws": Field(dict, default=None, doc="the random parts, KEY = { dist = ... } where KEY is a dotted path "
+                                               "into this file (vehicles.0.position[2], vehicles.0.rates, "
+                                               "wind.mean[0:2]) and dist is " + DIST_DOC),
+        "summary": Table({
+            "plot": Field(str, default="generic", choices=tuple(SUMMARY_PLOTS), doc="the figure of summary.png"),
+            "x": Field(str, default="", doc="column of the success rate's x axis (default: the first drawn number)"),
+            "y": Field(str, default="", doc="second column, against x (default: the second drawn number)"),
+            "metric": Field(str, default="max_position_error", doc="column whose histogram is drawn"),
+        }, doc="summary.png of `quatstack campaign`"),
+    }, optional=True, doc="Monte-Carlo campaign of this scenario: `quatstack campaign`, docs/campaigns.md"),
 }
 
 
@@ -165,6 +181,8 @@ def _vehicle(body: sitl_scenario.SimVehicleSpec, v: dict, source: str, key: str)
 
 def scenario_from_dict(data: dict, source: str) -> Scenario:
     cfg = parse(data, SCENARIO_SCHEMA, source)
+    if cfg["campaign"] is not None:
+        parse_draws(cfg["campaign"]["draws"], source)  # a typo in a draw is refused by `quatstack run` too
     spec = sitl_scenario.world_from_config(cfg, source)
     vehicles = [_vehicle(body, v, source, f"vehicles[{i}]")
                 for i, (body, v) in enumerate(zip(spec.vehicles, cfg["vehicles"]))]

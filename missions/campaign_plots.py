@@ -16,7 +16,8 @@ import importlib
 import math
 from pathlib import Path
 
-SUMMARY_PLOTS = {"generic": "missions.campaign_plots:plot_generic_summary"}
+SUMMARY_PLOTS = {"generic": "missions.campaign_plots:plot_generic_summary",
+                 "toss": "missions.toss_plots:plot_campaign_summary"}
 BINS = 10  # at most, for the success rate against x
 _OK = dict(color="tab:green", label="success")
 _FAIL = dict(color="tab:red", label="failure")

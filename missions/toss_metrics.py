@@ -16,7 +16,8 @@ first sample, as for a scenario that starts in the air with its motors stopped).
   RECOVERED_SINK_SPEED; never after a crash.
 - altitude_loss: release height minus the lowest height from the release to the end of the
   recovery hold (to the end of the log when not recovered), >= 0.
-- peak_rate_dps over the same span; initial_tilt_deg / initial_rate_dps at the release.
+- peak_rate_dps over the same span; initial_tilt_deg / initial_rate_dps / release_height /
+  release_v_z (m/s, up) at the release.
 - stage_<name>: the THROW mode's timeline (contract C: launched, free_fall, motors_on,
   recovering, upright, recovered, handed_over) relative to the release, or, without a timeline,
   the first sample at which the logged tm_THR_STAGE reaches that stage's code.
@@ -148,6 +149,7 @@ def toss_metrics(log: dict, events=(), airframe=None, timeline: dict | None = No
         "initial_tilt_deg": float(tilt[start]),
         "initial_rate_dps": float(rate[start]),
         "release_height": z0,
+        "release_v_z": float(log["v_z"][start]),
     }
     metrics.update(stage_times(log, released_at, timeline))
     if airframe is not None:

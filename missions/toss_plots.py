@@ -9,7 +9,8 @@ Same conventions as missions/plots.py (object-oriented matplotlib on the Agg can
 - plot_toss_euler: Figs. 4.42-4.44, roll, pitch, yaw (Z-Y-X, (3.51)) of q and q_d;
 - plot_toss: the three above beside a flight figure, for `quatstack run --plot`;
 - plot_toss_campaign: success rate against the initial tilt and the initial rate, the altitude-loss
-  histogram and method against baseline, from campaign rows (dicts of toss metrics).
+  histogram and method against baseline, from campaign rows (dicts of toss metrics);
+  plot_campaign_summary is it as `quatstack campaign`'s summary (`[campaign.summary] plot = "toss"`).
 Times are seconds from the release; a toss is shown from RELEASE_LEAD s before the release to
 AFTER_RECOVERY s after the recovery (or TOSS_SPAN s after the release when it never recovers).
 """
@@ -28,7 +29,7 @@ from missions.metrics import tilt_angles
 from missions.plots import _ACT, _QCOMP, _REF, _RC, CMP_FIGSIZE, _add_title, _align_hemisphere, \
     _euler_zyx_deg, _group, _layout, _legend_top, _not_logged, _save, _sign_continuous
 
-__all__ = ["plot_toss", "plot_toss_campaign", "plot_toss_euler", "plot_toss_quaternion", "plot_toss_timeline",
+__all__ = ["plot_campaign_summary", "plot_toss", "plot_toss_campaign", "plot_toss_euler", "plot_toss_quaternion", "plot_toss_timeline",
            "toss_campaign_figure", "toss_euler_figure", "toss_instants", "toss_quaternion_figure",
            "toss_timeline_figure"]
 
@@ -241,6 +242,11 @@ def _binned_rate(rows: Sequence[Mapping], key: str, bins: np.ndarray) -> tuple[n
 def plot_toss_campaign(rows: Sequence[Mapping], path, title: str = "", group: str = "method") -> pathlib.Path:
     """Write toss_campaign_figure as a PNG; returns the path."""
     return _save(toss_campaign_figure(rows, title, group), path)
+
+
+def plot_campaign_summary(campaign, rows: Sequence[Mapping], path) -> pathlib.Path:
+    """`[campaign.summary] plot = "toss"` of missions/campaign_plots.py: the figure above for one campaign."""
+    return plot_toss_campaign(rows, path, title=f"{campaign.name}: {len(rows)} throws")
 
 
 def toss_campaign_figure(rows: Sequence[Mapping], title: str = "", group: str = "method") -> Figure:

@@ -257,3 +257,22 @@ def test_quatstack_run_plot_of_a_toss_writes_the_toss_figures(tmp_path, capsys):
     for stem in ("toss", "toss_timeline", "toss_quaternion", "toss_euler"):
         path = tmp_path / f"{stem}.png"
         assert f"plot: {path}" in out and path.stat().st_size > 10_000
+
+
+def test_the_toss_campaign_draws_the_documented_default_throws(tmp_path):
+    from missions.campaign import load_campaign, trial_scenario, trial_specs
+    from missions.toss_plots import plot_campaign_summary
+    campaign = load_campaign("toss_campaign")
+    assert campaign.summary["plot"] == "toss" and str(campaign.success) == "recovered"
+    for spec in trial_specs(0, 20):
+        scenario, _ = trial_scenario(campaign, spec.seed)
+        (v,) = scenario.vehicles
+        hand = v.hand
+        assert v.mode == "THROW" and hand["profile"] == "throw"
+        assert 1.0 <= v.position[2] <= 1.8
+        assert 3.0 <= hand["release_velocity"][2] <= 6.0 and math.hypot(*hand["release_velocity"][:2]) <= 2.0
+        assert math.sqrt(sum(w * w for w in hand["release_rates"])) <= 4 * math.pi + 1e-9  # 720 deg/s
+    rows = [{"initial_tilt_deg": 10.0 * i, "initial_rate_dps": 30.0 * i, "success": i % 3 > 0, "altitude_loss": 0.1 * i,
+             "feasible": True} for i in range(18)]
+    out = plot_campaign_summary(SimpleNamespace(name="toss_campaign"), rows, tmp_path / "summary.png")
+    assert out.stat().st_size > 10_000

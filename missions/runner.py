@@ -10,10 +10,8 @@ tick has given the vehicle its state estimate) and put in that mode as a ground 
 DO_SET_MODE would (Vehicle.start_in_mode); the mode flies from the next tick on.  Its parameters
 come from `[vehicles.params]` as the controller's and estimator's do.
 
-Logs: one row per control tick, columns COLUMNS, the motor commands u_i and, for every value a
-flight mode reports (Mode.telemetry(); THROW: tm_THR_STAGE, tm_THR_GMU, tm_THR_GA, tm_THR_GR of
-docs/TOSS.md), a column tm_<NAME> (NaN on the ticks before any mode reports it).  A vehicle thrown
-by a simulated hand also gets the toss metrics of missions/toss_metrics.py.
+A vehicle thrown by a simulated hand also gets the toss metrics of missions/toss_metrics.py
+(docs/TOSS.md).
 
 What the estimator is given (docs/estimation.md):
 - IMU (accelerometer, gyro) and magnetometer every tick; GPS fixes (converted to the local frame
@@ -107,7 +105,6 @@ class Pilot:
     compute_time: float = 0.0
     ticks: int = 0
     start_mode: str | None = None  # the scenario's `mode`, until the first tick arms the vehicle in it
-    telemetry: list = field(default_factory=list)  # the modes' telemetry of each tick (dicts)
 
 
 _ONBOARD_PARAMS = {p.name for p in onboard_params()}
@@ -190,8 +187,6 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
         n_motors = len(vehicle.airframe.rotors)
         for i in range(n_motors):
             log[f"u_{i}"] = np.array([row[len(COLUMNS) + i] for row in pilot.rows], dtype=float)
-        for key in sorted({k for values in pilot.telemetry for k in values}):  # contract C: THROW's stages, gates
-            log[f"tm_{key}"] = np.array([values.get(key, math.nan) for values in pilot.telemetry], dtype=float)
         log["err"] = np.sqrt((log["p_x"] - log["ref_p_x"]) ** 2 + (log["p_y"] - log["ref_p_y"]) ** 2
                              + (log["p_z"] - log["ref_p_z"]) ** 2)
         logs[vehicle.name] = log
@@ -252,7 +247,6 @@ def _control_tick(pilot: Pilot, clock) -> None:
         pilot.start_mode = None
     pilot.compute_time += clock() - started
     pilot.ticks += 1
-    pilot.telemetry.append(pilot.vehicle.mode_telemetry())
     pilot.bridge.hold(commands, pilot.vehicle.armed)
     onboard = pilot.onboard
     out, ref, state, truth = onboard.last_output, onboard.last_reference, onboard.last_state, frame.truth

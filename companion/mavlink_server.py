@@ -108,6 +108,7 @@ DEFAULT_STREAMS = {
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
     M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 10.0,  # the modes' telemetry (NAMED_VALUE_INT too): _mode_values
 }
 INT32_MAX = 2**31 - 1
 UINT16_MAX = 65535
@@ -527,8 +528,8 @@ class MavlinkServer:
                 due = link.next_due.get(mid, now)
                 if now >= due:
                     msg = self.build(mid)
-                    if msg is not None:
-                        self.send(msg, link)
+                    for one in (msg if isinstance(msg, list) else () if msg is None else (msg,)):
+                        self.send(one, link)
                     # keep the rate when a tick comes late; resynchronise when far behind
                     link.next_due[mid] = due + interval if now - due < interval else now + interval
         if self.tlog is not None and now - self._last_flush > 1.0:
@@ -543,7 +544,9 @@ class MavlinkServer:
         shown = {(M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE):
                  (vehicle.armed, vehicle.nav_mode, vehicle.landed_state),
                  (M.MAVLINK_MSG_ID_MISSION_CURRENT,): (vehicle.mission_state, vehicle.mode == "MISSION"),
-                 (M.MAVLINK_MSG_ID_BATTERY_STATUS,): battery_level(pct, vehicle.params) if pct is not None else None}
+                 (M.MAVLINK_MSG_ID_BATTERY_STATUS,): battery_level(pct, vehicle.params) if pct is not None else None,
+                 (M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT,):  # a mode's stage (its int values) changed
+                 tuple(v for v in vehicle.mode_telemetry().values() if isinstance(v, int))}
         last, self._last_shown = self._last_shown, shown
         return [mid for mids, value in shown.items() if last is None or last[mids] != value for mid in mids]
 
@@ -628,6 +631,17 @@ class MavlinkServer:
             status = M.MAV_STATE_STANDBY
         return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
                                            px4_modes.encode(main, sub), status, 3)
+
+    def _mode_values(self):
+        """The modes' telemetry (companion/modes/base.py `telemetry`): NAMED_VALUE_INT for an int (a
+        stage), NAMED_VALUE_FLOAT otherwise; a list, or None when no mode has any."""
+        values = self.vehicle.mode_telemetry()
+        if not values:
+            return None
+        ms = self._time_boot_ms()
+        return [M.MAVLink_named_value_int_message(ms, name.encode(), value) if isinstance(value, int)
+                else M.MAVLink_named_value_float_message(ms, name.encode(), float(value))
+                for name, value in values.items()]
 
     def _sensor_bits(self):
         v, h = self.vehicle, self.vehicle.health
@@ -1000,9 +1014,10 @@ class MavlinkServer:
         if mid not in _BUILDERS:
             return CommandResult(RESULT_UNSUPPORTED, "")
         msg = self.build(mid)
-        if msg is None:
+        if msg is None or msg == []:
             return CommandResult(RESULT_FAILED, "")
-        self.send(msg, link, peer)
+        for one in (msg if isinstance(msg, list) else (msg,)):
+            self.send(one, link, peer)
         return CommandResult(RESULT_ACCEPTED, "")
 
     def _cmd_autopilot_capabilities(self, cmd, link, peer):
@@ -1412,6 +1427,7 @@ _BUILDERS = {
     M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: MavlinkServer._autopilot_version,
     mavlink_extra.MAVLINK_MSG_ID_PROTOCOL_VERSION: MavlinkServer._protocol_version,
     M.MAVLINK_MSG_ID_BATTERY_STATUS: lambda server: battery_status(server.vehicle.health, server.vehicle.params),
+    M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: MavlinkServer._mode_values,
 }
 # commands whose work is the answer: a retransmission asks for it again
 _ANSWERS = {M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUEST_PROTOCOL_VERSION,

@@ -69,8 +69,9 @@ def test_params_are_named_documented_and_do_not_clash_with_onboard():
     assert len(names) == len(set(names))
     assert not onboard & set(names)
     for p in Vehicle.PARAMS:
-        # COM_ and BAT_: PX4's own names of the battery failsafe, which QGroundControl's safety page edits
-        assert p.name.split("_")[0] in ("VEH", "MIS", "NAV", "FS", "LOOP", "CAL", "COM", "BAT"), p.name
+        # COM_ and BAT_: PX4's own names of the battery failsafe, which QGroundControl's safety page edits;
+        # TH_: the THROW mode's (its toss law's and launch detector's)
+        assert p.name.split("_")[0] in ("VEH", "MIS", "NAV", "FS", "LOOP", "CAL", "COM", "BAT", "TH"), p.name
         assert len(p.name) <= 16 and p.doc
         p.check(p.default)
 

@@ -46,6 +46,11 @@ J_i / J_ardrone2,i, and the force terms k_pz, k_dz, F_min by m / m_ardrone2 (0.4
 airframe sees the AR.Drone's Omega_dot and z'' for the same errors.  K_p, K_d2 (inside Gamma) and
 the gate thresholds (accelerations, angles, rates) do not scale.
 
+k_pz, k_dz ([P], docs/thesis.md S7): read in SI (N/m, N s/m) Table 4.4's 0.6 and 0.25 would give the
+0.42 kg AR.Drone 2 an altitude loop of 1.2 rad/s at damping 0.25, which brakes a 3 m/s fall over 1.6 m;
+read in units of the full thrust (the AR.Drone's thrust command is a fraction of its maximum), 3.72 N/m
+and 1.55 N s/m, the loop has 3 rad/s at damping 0.6.  The defaults take the second reading.
+
 F_min (not given): while upside down the accelerometer reads |a| ~ F_min / m, and the attitude term
 of (4.49) is weighted by gamma_a; with F_min / m below alpha_a = g/2 the law would only damp the rate
 and never turn the body over.  TH_FMIN = 0.6 m g (2.47 N on the AR.Drone 2): |a| = 0.6 g puts
@@ -64,6 +69,7 @@ from companion.quat import conj, heading, mul, qexp, qlog, rotate_inv
 from companion.reference import yaw_quaternion
 
 G = 9.81
+ARDRONE2_FULL_THRUST = 4 * 1.55  # N, all rotors of sitl/airframes/ardrone2.toml at full command
 
 __all__ = ["ThesisToss", "PushGate", "PARAMS", "free_fall_gate", "recovery_reference", "user_reference",
            "blend", "stabilised_gate", "G"]
@@ -106,10 +112,12 @@ PARAMS = [
           "turned by -Omega_z TH_LAG about body z, so that it acts where a spinning body will be when the "
           "rotors answer; 0: the printed law; 0.04 s = the ardrone2 airframe's motor time constant", min=0.0,
           max=0.5),
-    Param("TH_KPZ", 0.6, "N/m", "toss: altitude gain k_pz of (4.63) on the AR.Drone 2 (times m/0.42 kg with "
-          "TH_SCALE)", min=0.0, thesis="Table 4.4"),
-    Param("TH_KDZ", 0.25, "N s/m", "toss: vertical-speed gain k_dz of (4.63) on the AR.Drone 2 (times m/0.42 kg "
-          "with TH_SCALE)", min=0.0, thesis="Table 4.4"),
+    Param("TH_KPZ", round(0.6 * ARDRONE2_FULL_THRUST, 4), "N/m", "toss: altitude gain k_pz of (4.63) on the "
+          "AR.Drone 2 (times m/0.42 kg with TH_SCALE): Table 4.4's 0.6 in units of the full thrust (6.2 N)",
+          min=0.0, thesis="Table 4.4 (0.6 full thrust/m)"),
+    Param("TH_KDZ", round(0.25 * ARDRONE2_FULL_THRUST, 4), "N s/m", "toss: vertical-speed gain k_dz of (4.63) on "
+          "the AR.Drone 2 (times m/0.42 kg with TH_SCALE): Table 4.4's 0.25 in units of the full thrust",
+          min=0.0, thesis="Table 4.4 (0.25 full thrust s/m)"),
     Param("TH_FMIN", round(0.6 * ARDRONE2_MASS * G, 4), "N", "toss: thrust floor F_min of (4.63) while the body "
           "points down, on the AR.Drone 2 (times m/0.42 kg with TH_SCALE); F_min/m must exceed TH_ALPHA_A for "
           "(4.49) to turn the body over", min=0.0),

@@ -4,7 +4,7 @@ Checked here, on the repository's .py, .md and .toml files (text only, no import
 every citation `thesis.md S<section>[ item(s) N[-M]]` names a section heading and item label that
 exist in docs/thesis.md; no file cites the old, external digest any more; every
 `tests/<file>.py::<test>` that docs/thesis.md names as the place a claim is checked exists; and
-every parameter name it quotes is one a controller or the estimator declares.
+every parameter name it quotes is one a controller, the estimator or the vehicle's modes declare.
 """
 
 from __future__ import annotations
@@ -148,7 +148,9 @@ def test_quoted_parameter_names_exist():
     import companion.control.common as common
     import companion.control.sliding_mode as sliding_mode
 
+    from companion.vehicle import Vehicle
     params = {p.name for name in CONTROLLER_NAMES for p in vehicle_param_specs(name)}
+    params |= {p.name for p in Vehicle.PARAMS}  # the flight logic's and its modes' (THROW's TH_*)
     constants = {n for module in (common, sliding_mode) for n in vars(module) if n.isupper()}
 
     def known(token: str) -> bool:

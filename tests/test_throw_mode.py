@@ -76,7 +76,7 @@ class Thrown:
         self.sim = self.world.vehicles[0]
         self.bridge = LocalSim(self.world, sc.control_rate, ORIGIN).bridge(0)
         self.onboard = Onboard(vehicle_model(sc.vehicles[0].airframe), "sliding_mode", "mocap")
-        self.v = Vehicle(self.onboard.model, {"TH_ALT": height, "TH_DROP_H": 0.05, **(params or {})})
+        self.v = Vehicle(self.onboard.model, {"TH_DROP_H": 0.05, **(params or {})})
         self.v.home = (0.0, 0.0, 0.0)  # armed on the ground before it was picked up
         self.tick = OnboardTick(self.onboard, self.v)
         self.rate = sc.control_rate
@@ -108,13 +108,16 @@ THROWS = {
 }
 
 
-TOUCHES_DOWN = pytest.mark.xfail(strict=True, reason="open: recovers and hands over, but touches the ground "
-                                  "first; the attitude loop rings near upright (A_r 0.5, 40 ms motors) and the "
-                                  "mixer's roll priority eats the braking thrust")
+# Open: these two recover and hand over, but touch the ground first (released at 1.5 m, 4 m/s up).
+# Upside down, F_min (>= alpha_a m, or the attitude term never engages) pushes it down while it turns,
+# and the turn overshoots (the Table 4.4 K_d2/K_p switches the sliding mode late), so the braking
+# thrust goes to the roll torque (the mixer's attitude priority).  Spinning, the tilt torque the
+# law asks for against the spin's gyroscopic stiffness leaves the collective about the weight.
+TOUCHES_DOWN = pytest.mark.xfail(strict=True, reason="open: touches the ground before it recovers (see above)")
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=() if n.startswith("tumble") else TOUCHES_DOWN)
-                                  for n in THROWS])
+@pytest.mark.parametrize("name", [pytest.param(n, marks=TOUCHES_DOWN if n in ("upside_down", "yaw_spin_3_rev_s")
+                                               else ()) for n in THROWS])
 def test_thrown_in_any_attitude_the_ar_drone_recovers_and_hands_over(name):
     f = Thrown(**THROWS[name]).fly(15.0)
     s = f.sim.body.state
@@ -122,6 +125,7 @@ def test_thrown_in_any_attitude_the_ar_drone_recovers_and_hands_over(name):
     assert "recovered" in timeline and "handed_over" in timeline, timeline
     assert f.v.mode == "HOLD" and f.v.armed
     assert f.lowest > 0.1  # never reached the ground
-    assert tilt_deg(s.q) < 5.0 and math.hypot(*s.w) < 0.5 and abs(s.p[2] - 1.5) < 0.3  # hovering where released
+    assert tilt_deg(s.q) < 5.0 and math.hypot(*s.w) < 0.5  # hovering...
+    assert f.mode.z_hold >= 1.5 and abs(s.p[2] - f.mode.z_hold) < 0.1  # ... at the throw's highest point
     order = [timeline[k] for k in ("motors_on", "recovering", "recovered", "handed_over")]
     assert order == sorted(order)

@@ -59,7 +59,7 @@ gamma_a at 0.99+, and the downward push stays well below the weight.
 
 from __future__ import annotations
 
-from math import atan2, cos, pi, sin, sqrt, tanh
+from math import atan2, pi, sqrt, tanh
 
 from companion.control.base import VehicleModel, VehicleState
 from companion.control.sliding_mode import ARDRONE2_MASS, ardrone2_scale, spherical_saturation
@@ -108,10 +108,10 @@ PARAMS = [
           "J/J_ardrone2 with TH_SCALE; 1 = the printed law). The rate it turns at is about A_r/K_d1: 0.5 gives "
           "7.7 rad/s on the AR.Drone 2, where 0.25 (SM_RAMP's hover choice) turns an upside-down body too "
           "slowly to catch a throw", min=0.0),
-    Param("TH_LAG", 0.04, "s", "toss: rotor lag compensation (addition): the roll/pitch torque of (4.49) is "
-          "turned by -Omega_z TH_LAG about body z, so that it acts where a spinning body will be when the "
-          "rotors answer; 0: the printed law; 0.04 s = the ardrone2 airframe's motor time constant", min=0.0,
-          max=0.5),
+    Param("TH_LAG", 0.04, "s", "toss: rotor lag compensation (addition): the attitude error of (4.49) is taken "
+          "at the attitude this far ahead (turned by the measured rate), where a spinning body will be when "
+          "the rotors answer, so its torque is not applied 40+ degrees late at 3 rev/s; 0: the printed law; "
+          "0.04 s = the ardrone2 airframe's motor time constant", min=0.0, max=0.5),
     Param("TH_KPZ", round(0.6 * ARDRONE2_FULL_THRUST, 4), "N/m", "toss: altitude gain k_pz of (4.63) on the "
           "AR.Drone 2 (times m/0.42 kg with TH_SCALE): Table 4.4's 0.6 in units of the full thrust (6.2 N)",
           min=0.0, thesis="Table 4.4 (0.6 full thrust/m)"),
@@ -275,7 +275,7 @@ class ThesisToss:
             self.gr_integral += g_th * g_w * dt
         g_r = tanh(p["TH_BETA_R"] * self.gr_integral)  # (4.52)
         q_d = blend(q_r, q_j, g_r)  # (4.42)-(4.44)
-        torque = self._torque(q_d, q, w, g_a)  # (4.49)
+        torque = self._torque(q_d, self._ahead(q, w), w, g_a)  # (4.49)
         z_d = self._altitude_reference(t, z_usr)  # (4.58)
         thrust, cos_tilt = self._thrust(q, state.p[2], state.v[2], z_d)  # (4.62)-(4.63)
         values = {"gmu": g_mu, "ga": g_a, "gth": g_th, "gw": g_w, "gr": g_r, "tilt": tilt, "z_d": z_d,
@@ -319,6 +319,13 @@ class ThesisToss:
         f = (-self.kpz * (z - z_d) - self.kdz * vz + self.model.mass * G) / cos_tilt
         return min(max(f, 0.0), self.f_max), cos_tilt
 
+    def _ahead(self, q, w):
+        """q TH_LAG ahead: turned by the measured rate, where a spinning body will be when the rotors answer."""
+        lag = self.lag
+        if not lag:
+            return q
+        return mul(q, qexp((0.5 * lag * w[0], 0.5 * lag * w[1], 0.5 * lag * w[2])))
+
     def _torque(self, q_d, q, w, g_a: float):
         """(4.49): the sliding mode (3.112) with gamma_a on the attitude term, ln as printed (no sign flip:
         (4.41) and q_b's positive scalar part keep q_d* (x) q within pi)."""
@@ -329,10 +336,6 @@ class ThesisToss:
         (k1x, k1y, k1z), (ax, ay, az) = self.kd1, self.ramp
         jx, jy, jz = self.model.inertia
         wx, wy, wz = w
-        tx = -k1x * wx - ax * gx + (wy * jz * wz - wz * jy * wy)
-        ty = -k1y * wy - ay * gy + (wz * jx * wx - wx * jz * wz)
-        tz = -k1z * wz - az * gz + (wx * jy * wy - wy * jx * wx)
-        if self.lag:  # the body turns by Omega_z lag before the rotors deliver: aim ahead (TH_LAG)
-            c, s = cos(wz * self.lag), sin(wz * self.lag)
-            tx, ty = c * tx + s * ty, c * ty - s * tx
-        return (tx, ty, tz)
+        return (-k1x * wx - ax * gx + (wy * jz * wz - wz * jy * wy),
+                -k1y * wy - ay * gy + (wz * jx * wx - wx * jz * wz),
+                -k1z * wz - az * gz + (wx * jy * wy - wy * jx * wx))

@@ -22,8 +22,8 @@ only when the launch detector has seen a throw or a drop higher than TH_DROP_H, 
 set-down, a short drop or a shake.  TH_START_LIT = 1 is the thesis's start: rotor speeds times
 gamma_mu (4.56), which already spins the motors when the push begins, still in the hand.  Until
 recovered: no touchdown detection, and failsafes do not take over (a thrown vehicle is left to
-recover); afterwards they may.  The altitude held (z_usr of (4.58)) is the release point's, or
-TH_ALT above home; the attitude reference after recovery is the position hold's (the stack's
+recover); afterwards they may.  The altitude held (z_usr of (4.58)) is the throw's highest point
+(TH_ALT < 0), or TH_ALT above home; the attitude reference after recovery is the position hold's (the stack's
 controller toward the point where it recovered) when a position source is fresh, else level at the
 heading it had.
 
@@ -73,8 +73,9 @@ MODE_PARAMS = [
     Param("TH_WAIT_TOUT", 30.0, "s", "throw: disarm when not thrown this long after THROW began", min=1.0),
     Param("TH_SETTLE", 1.0, "s", "throw: after recovery, how long it must stay upright, slow and level before "
           "the handover", min=0.0),
-    Param("TH_ALT", -1.0, "m", "throw: altitude held after the throw, above home; < 0: the height where the "
-          "free fall began (the release point)", min=-1.0),
+    Param("TH_ALT", -1.0, "m", "throw: altitude held after the throw, above home; < 0: the highest point of "
+          "the throw (its apex; the release point for a throw downward): a vehicle that falls back through its "
+          "release height at the throw's speed cannot stop above it", min=-1.0),
     Param("TH_START_LIT", 0, "", "throw: 1: motors at gamma_mu (4.56) as the thesis does, spinning from the push, "
           "still in the hand; 0: only after the launch detector confirms a release or a drop",
           min=0, max=1, integer=True),
@@ -216,10 +217,13 @@ class Throw(Mode):
             self._reach(LAUNCHED, t, "launched" + (" (dropped)" if det.kind == "drop" else ""))
         if self.stage == LAUNCHED and g_a < 0.5:
             self._reach(FREE_FALL, t, "free fall")
-        if self.z_hold is None and self.stage >= FREE_FALL:
-            home_z = ctx.home[2] if ctx.home else 0.0
-            self.z_hold = home_z + prm["TH_ALT"] if prm["TH_ALT"] >= 0.0 else \
-                (self.fall_z if self.fall_z is not None else state.p[2])
+        if self.stage >= FREE_FALL:
+            if prm["TH_ALT"] >= 0.0:
+                self.z_hold = (ctx.home[2] if ctx.home else 0.0) + prm["TH_ALT"]
+            elif self.z_hold is None:
+                self.z_hold = self.fall_z if self.fall_z is not None else state.p[2]
+            elif self.stage < RECOVERED:  # the highest point of the throw so far
+                self.z_hold = max(self.z_hold, state.p[2])
         if gate > 0.0 and not self.motors_on:
             self.motors_on = True
             self.timeline.setdefault("motors_on", t)

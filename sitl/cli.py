@@ -54,6 +54,7 @@ examples:
   quatstack sitl missions/scenarios/thesis_circle.toml --speed 1 --truth-log out/truth
   quatstack sitl my_fleet.toml --base-port 0 --duration 60   # ephemeral ports, printed
   quatstack sitl hover --duration 60 --stats          # + latency p50/p99 per vehicle at exit
+  quatstack sitl toss                                 # a hand throws it 1 s after the stack arms
 """
 
 

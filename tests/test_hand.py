@@ -247,29 +247,35 @@ def test_quatstack_run_arms_at_t0_so_the_hand_throws_after_arming(tmp_path):
     assert t_release[0] == pytest.approx(0.4 + push, abs=DT)
 
 
-def test_after_arming_waits_for_the_armed_flag_over_the_hil_server(tmp_path):
-    world = world_of(tmp_path, 'profile = "drop"\nafter_arming = 0.2')
+def serve_arming_at(world, arm_at: float, duration: float):
+    """Serve `world` over the HIL server to a pymavlink PX4 stand-in that answers with the motors at
+    zero and sets the armed flag from `arm_at` s on; (server, client) after `duration` s."""
     box = []
 
-    def controls(msg):  # PX4 arms 0.3 s into the run
-        box[0].mode = ARMED if msg.time_usec >= 300000 else 1
+    def controls(msg):
+        box[0].mode = ARMED if msg.time_usec >= round(arm_at * 1e6) else 1
         return [0.0] * 4
 
-    async def main_():
+    async def run():
         server = HilServer(world, base_port=0)
         await server.start()
         box.append(Px4Client(server.ports[0], controls))
         box[0].start()
         try:
-            await asyncio.wait_for(server.run(1.0, start_timeout=10.0), 20.0)
+            await asyncio.wait_for(server.run(duration, start_timeout=10.0), 20.0)
         finally:
             box[0].stop.set()
             await server.close()
             box[0].join(5.0)
+        assert box[0].error is None
         return server
 
-    server = asyncio.run(main_())
-    assert box[0].error is None
+    return asyncio.run(run()), box[0]
+
+
+def test_after_arming_waits_for_the_armed_flag_over_the_hil_server(tmp_path):
+    world = world_of(tmp_path, 'profile = "drop"\nafter_arming = 0.2')
+    server, _ = serve_arming_at(world, 0.3, 1.0)
     assert release_time(world.vehicles[0]) == pytest.approx(0.5, abs=1e-9)
     log = server.truth_logs()["vehicle1"]
     held = log["t"] <= 0.5
@@ -283,31 +289,10 @@ def test_toss_loads_and_quatstack_sitl_throws_it_after_the_stack_arms():
     assert (v.airframe.name, v.mode, v.estimator, v.hand["profile"]) == ("ardrone2", "THROW", "ins", "throw")
     assert v.baro is not None and v.imu["accel_noise"] > 0 and not v.motors_spinning
     world = build_world(load_world("toss"))
-    box = []
-
-    def controls(msg):
-        box[0].mode = ARMED if msg.time_usec >= 200000 else 1
-        return [0.0] * 4
-
-    async def main_():
-        server = HilServer(world, base_port=0)
-        await server.start()
-        box.append(Px4Client(server.ports[0], controls))
-        box[0].start()
-        try:
-            await asyncio.wait_for(server.run(1.6, start_timeout=10.0), 20.0)
-        finally:
-            box[0].stop.set()
-            await server.close()
-            box[0].join(5.0)
-
-    asyncio.run(main_())
-    assert box[0].error is None
-    vehicle = world.vehicles[0]
+    _, client = serve_arming_at(world, 0.2, 1.6)
     push = make_hand(v.hand, v.position, v.attitude_deg, 0.05).profile.release
-    assert release_time(vehicle) == pytest.approx(0.2 + 1.0 + push, abs=DT)
-    sensors = [m for m in box[0].of("HIL_SENSOR")]
-    peak = max(math.sqrt(m.xacc ** 2 + m.yacc ** 2 + m.zacc ** 2) for m in sensors) / G
+    assert release_time(world.vehicles[0]) == pytest.approx(0.2 + 1.0 + push, abs=DT)
+    peak = max(math.sqrt(m.xacc ** 2 + m.yacc ** 2 + m.zacc ** 2) for m in client.of("HIL_SENSOR")) / G
     assert 2.0 < peak < 4.2  # the push, as the stack's accelerometer saw it (with noise and bias)
 
 

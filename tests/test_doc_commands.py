@@ -238,6 +238,7 @@ SHOWN = {
     "docs/gcs.md: {": "data (test_data_blocks_read)",
     "docs/gcs.md: QGC WPL 110": "data (test_data_blocks_read)",
     'docs/jsbsim.md: [[vehicles]]': "data (test_data_blocks_read)",
+    'docs/scenarios.md: [[vehicles]]': "data (test_data_blocks_read)",
 }
 
 # Commands run by the session and server tests below (test name -> the commands it runs).
@@ -245,7 +246,7 @@ SESSIONS = {
     "test_make_demo": ["make demo", "quatstack demo"],  # make demo runs quatstack demo --out OUT/demo
     "test_sitl_examples_serve": ["quatstack sitl hover", "quatstack companion --bridge sitl",
                                  "quatstack sitl missions/scenarios/thesis_circle.toml --speed 1 --truth-log out/truth",
-                                 "quatstack sitl my_fleet.toml --base-port 0 --duration 60"],
+                                 "quatstack sitl my_fleet.toml --base-port 0 --duration 60", "quatstack sitl toss"],
     "test_fc_emulator_session": ["quatstack sitl demo_field --base-port 0",
                                  "quatstack fc-emulator --sim tcp:127.0.0.1:PORT --listen udpin:127.0.0.1:14580 --flavour px4",
                                  "quatstack companion --bridge px4 --fc udpout:127.0.0.1:14580 --gcs udpout:127.0.0.1:14550"],
@@ -582,3 +583,6 @@ def test_data_blocks_read(tmp_path):
     scenario = tmp_path / "f450.toml"
     scenario.write_text(blocks["docs/jsbsim.md: [[vehicles]]"].text)
     assert load_scenario(scenario).vehicles[0].airframe.name == "f450"
+    hand = tmp_path / "hand.toml"
+    hand.write_text(blocks["docs/scenarios.md: [[vehicles]]"].text)
+    assert load_scenario(hand).vehicles[0].hand["release_velocity"] == (0.5, 0.0, 4.0)

@@ -101,6 +101,7 @@ class Pilot:
     compute_time: float = 0.0
     ticks: int = 0
     start_mode: str | None = None  # the scenario's `mode`, until the first tick arms the vehicle in it
+    telemetry_names: tuple = ()  # the modes' TELEMETRY names, logged as tm_<name> columns
 
 
 _ONBOARD_PARAMS = {p.name for p in onboard_params()}
@@ -133,11 +134,17 @@ def make_pilot(scenario: Scenario, spec: VehicleSpec, bridge: LocalBridge) -> Pi
         refused = mode_refusal(spec.mode)
         if refused is not None:
             raise ValueError(f"{spec.name}: mode {refused}")
-        return Pilot(spec, onboard, vehicle, tick, bridge, start_mode=spec.mode)
+        return Pilot(spec, onboard, vehicle, tick, bridge, start_mode=spec.mode,
+                     telemetry_names=telemetry_names(vehicle))
     result = vehicle.fly_trajectory(make_trajectory(spec.trajectory, spec.airframe.mass))
     if not result.ok:
         raise ValueError(f"{spec.name}: {result.text}")
-    return Pilot(spec, onboard, vehicle, tick, bridge)
+    return Pilot(spec, onboard, vehicle, tick, bridge, telemetry_names=telemetry_names(vehicle))
+
+
+def telemetry_names(vehicle: Vehicle) -> tuple:
+    """Every name the vehicle's modes declare in TELEMETRY (THROW's THR_STAGE, ...), each once."""
+    return tuple(dict.fromkeys(name for mode in vehicle.modes.values() for name in mode.TELEMETRY))
 
 
 @dataclass
@@ -183,6 +190,8 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
         n_motors = len(vehicle.airframe.rotors)
         for i in range(n_motors):
             log[f"u_{i}"] = np.array([row[len(COLUMNS) + i] for row in pilot.rows], dtype=float)
+        for j, name in enumerate(pilot.telemetry_names):  # the modes' telemetry (companion/modes/base.py)
+            log[f"tm_{name}"] = np.array([row[len(COLUMNS) + n_motors + j] for row in pilot.rows], dtype=float)
         log["err"] = np.sqrt((log["p_x"] - log["ref_p_x"]) ** 2 + (log["p_y"] - log["ref_p_y"]) ** 2
                              + (log["p_z"] - log["ref_p_z"]) ** 2)
         logs[vehicle.name] = log
@@ -235,7 +244,16 @@ def _control_tick(pilot: Pilot, clock) -> None:
     out_q, out_rest = (out.q_d, (out.thrust, *out.torque, *out.force)) if out is not None else (_NAN4, _NAN7)
     pilot.rows.append((frame.t, *truth.p, *truth.v, *truth.q, *truth.w, *ref_part, *out_q,
                        *state.p, *state.v, *state.q, *out_rest,
-                       float(onboard.mixer.saturated), float(body.in_contact), *commands))
+                       float(onboard.mixer.saturated), float(body.in_contact), *commands,
+                       *_telemetry(pilot)))
+
+
+def _telemetry(pilot: Pilot) -> tuple:
+    """This tick's values of the modes' telemetry names (0 before a mode has any)."""
+    if not pilot.telemetry_names:
+        return ()
+    values = pilot.vehicle.mode_telemetry()
+    return tuple(float(values.get(name, 0.0)) for name in pilot.telemetry_names)
 
 
 _NAN4, _NAN7, _NAN9 = (math.nan,) * 4, (math.nan,) * 7, (math.nan,) * 9

@@ -27,6 +27,7 @@ Traits (class attributes)
                     stream silent for longer than its timeout while the mode is active calls
                     `on_input_lost` once (link clock)
     OVERRIDES_ATTITUDE  `attitude()` replaces the stack's attitude law for the attitude loop
+    TELEMETRY       the names `telemetry()` reports (the runner logs them as tm_<name> columns)
 
 Methods (all optional but `run`); times are the flight clock t (s) unless said, frames the thesis's
     check(**args) -> CommandResult | None    argument checks before any state check (None: fine);
@@ -105,6 +106,7 @@ class Mode:
     COMMANDS: ClassVar[tuple[int, ...]] = ()
     INPUTS: ClassVar[dict[str, str]] = {}
     OVERRIDES_ATTITUDE: ClassVar[bool] = False
+    TELEMETRY: ClassVar[tuple[str, ...]] = ()
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)

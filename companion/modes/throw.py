@@ -91,6 +91,7 @@ class Throw(Mode):
     DETECTS_TOUCHDOWN = False
     FAILSAFE_MAY = frozenset()  # until recovered (the instance's, set per stage)
     OVERRIDES_ATTITUDE = True
+    TELEMETRY = ("THR_STAGE", "THR_GMU", "THR_GA", "THR_GR")
     PARAMS = [*toss.PARAMS, *DETECTOR_PARAMS, *MODE_PARAMS, *_baseline_params()]
 
     def __init__(self, ctx):

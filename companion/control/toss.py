@@ -108,10 +108,11 @@ PARAMS = [
           "J/J_ardrone2 with TH_SCALE; 1 = the printed law). The rate it turns at is about A_r/K_d1: 0.5 gives "
           "7.7 rad/s on the AR.Drone 2, where 0.25 (SM_RAMP's hover choice) turns an upside-down body too "
           "slowly to catch a throw", min=0.0),
-    Param("TH_LAG", 0.04, "s", "toss: rotor lag compensation (addition): the attitude error of (4.49) is taken "
-          "at the attitude this far ahead (turned by the measured rate), where a spinning body will be when "
-          "the rotors answer, so its torque is not applied 40+ degrees late at 3 rev/s; 0: the printed law; "
-          "0.04 s = the ardrone2 airframe's motor time constant", min=0.0, max=0.5),
+    Param("TH_LAG", 0.12, "s", "toss: lag compensation for spinning throws (addition): the attitude error of "
+          "(4.49) is taken at the attitude this far ahead (turned by the measured rate), so that the tilt "
+          "torque of a body spinning about yaw is not applied late; 0: the printed law. Chosen on a 3 rev/s "
+          "spin of the AR.Drone 2: 0.04 s (its motor time constant) leaves the tilt growing, 0.12 s brings "
+          "it down", min=0.0, max=0.5),
     Param("TH_KPZ", round(0.6 * ARDRONE2_FULL_THRUST, 4), "N/m", "toss: altitude gain k_pz of (4.63) on the "
           "AR.Drone 2 (times m/0.42 kg with TH_SCALE): Table 4.4's 0.6 in units of the full thrust (6.2 N)",
           min=0.0, thesis="Table 4.4 (0.6 full thrust/m)"),

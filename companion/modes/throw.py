@@ -9,9 +9,10 @@ station selects it by number; `quatstack gcs mode THROW` by name.
 
 Stages (telemetry THR_STAGE, STATUSTEXT "Throw: ..."), and `timeline` (flight time each was reached):
     1 waiting     armed, motors stopped (not idle), in the hand; disarmed after TH_WAIT_TOUT
-    2 launched    the push of (4.55) (gamma_mu > 0.5), or a drop       timeline "launched"
-    3 free fall   |a| below alpha_a after it                           "free_fall"; "motors_on" when
-                  the detector (companion/launch_detector.py) confirms the release
+    2 launched    a push (gamma_mu of (4.55) > 0.5) not yet followed by a release (back to 1 when
+                  the detector forgets it)                                 timeline "launched": the push
+    3 free fall   the detector (companion/launch_detector.py) saw the release or a drop: motors on
+                                                                       "free_fall" (its onset), "motors_on"
     4 recovering  motors on and their thrust felt (gamma_a > 0.5)      "recovering"; "upright"
     5 recovered   the law's gamma_R > TH_GR_DONE: holding the altitude "recovered"
     6 handed over to TH_NEXT_MODE once settled for TH_SETTLE            "handed_over"
@@ -214,10 +215,11 @@ class Throw(Mode):
             self.fall_z = None
         elif self.fall_z is None:
             self.fall_z = state.p[2]  # where this free fall began
-        if self.stage == WAITING and (det.pushed_at is not None or permitted or gate > 0.0):
-            self._reach(LAUNCHED, t, "launched" + (" (dropped)" if det.kind == "drop" else ""))
-        if self.stage == LAUNCHED and g_a < 0.5:
-            self._reach(FREE_FALL, t, "free fall")
+        if not self.motors_on:
+            if gate > 0.0:
+                self._launched(t, det)
+            else:  # a push shows as "launched" until the detector forgets it (a shake)
+                self.stage = LAUNCHED if det.pushed_at is not None else WAITING
         if self.stage >= FREE_FALL:
             if prm["TH_ALT"] >= 0.0:
                 self.z_hold = (ctx.home[2] if ctx.home else 0.0) + prm["TH_ALT"]
@@ -225,19 +227,24 @@ class Throw(Mode):
                 self.z_hold = self.fall_z if self.fall_z is not None else state.p[2]
             elif self.stage < RECOVERED:  # the highest point of the throw so far
                 self.z_hold = max(self.z_hold, state.p[2])
-        if gate > 0.0 and not self.motors_on:
-            self.motors_on = True
-            self.timeline.setdefault("motors_on", t)
-            if self.stage < FREE_FALL:
-                self.stage = FREE_FALL  # the literal start: motors in the hand
-            ctx.detector.airborne()
-            ctx.text(Severity.INFO, "Throw: motors on")
         if self.motors_on and self.stage == FREE_FALL and g_a >= 0.5 and (det.launched_at is not None or gate > 0):
             self._reach(RECOVERING, t, "recovering")
         if self.stage >= RECOVERING and step.upright:
             self.timeline.setdefault("upright", t)
         if self.stage == RECOVERING and step.recovered:
             self._recovered(t, state)
+
+    def _launched(self, t: float, det: LaunchDetector) -> None:
+        """The motor gate opened: the detector saw the release (or a drop); TH_START_LIT or the baseline
+        opened it themselves.  The timeline gets the push and the fall's onset, as the detector saw them."""
+        self.motors_on = True
+        self.timeline.setdefault("launched", det.pushed_at if det.pushed_at is not None and det.kind != "drop" else t)
+        self.timeline.setdefault("free_fall", det.fall_started if det.fall_started is not None else t)
+        self.timeline.setdefault("motors_on", t)
+        self.stage = FREE_FALL
+        self.ctx.detector.airborne()
+        how = {"throw": "thrown", "drop": "dropped"}.get(det.kind, "gate open")
+        self.ctx.text(Severity.INFO, f"Throw: launched ({how}), free fall: motors on")
 
     def _recovered(self, t: float, state: VehicleState) -> None:
         ctx = self.ctx

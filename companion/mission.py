@@ -7,7 +7,8 @@
 
 Items: NAV_TAKEOFF, NAV_WAYPOINT (hold time, acceptance radius, heading), NAV_LOITER_UNLIM,
 NAV_LOITER_TIME, NAV_LAND, NAV_RETURN_TO_LAUNCH (the RTL mode's path), CONDITION_DELAY,
-DO_JUMP (repeat counts), DO_CHANGE_SPEED. A position item flown from the ground takes off to
+DO_JUMP (repeat counts), DO_CHANGE_SPEED, DO_SET_MODE (another mode flies; a mode that hands back
+to MISSION, as THROW with TH_NEXT_MODE 2, resumes the mission at the next item). A position item flown from the ground takes off to
 MIS_TAKEOFF_ALT first. An item with autocontinue off pauses the mission (HOLD) once reached.
 Events: MISSION_ITEM_REACHED on arrival, MISSION_CURRENT when the item changes. Pure: no I/O,
 no clock (the flight clock t is given).
@@ -18,9 +19,9 @@ from __future__ import annotations
 import math
 
 from companion.control.base import Reference, VehicleState
-from companion.mission_items import (CONDITION_DELAY, DO_CHANGE_SPEED, DO_JUMP, NAV_LAND, NAV_LOITER_UNLIM,
-                                     NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_WAYPOINT, MissionItem, finite_or,
-                                     item_position)
+from companion.mission_items import (CONDITION_DELAY, DO_CHANGE_SPEED, DO_JUMP, DO_SET_MODE, NAV_LAND,
+                                     NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_WAYPOINT, MissionItem,
+                                     finite_or, item_position)
 from companion.modes.rtl import ReturnPath
 from companion.reports import Event, Severity
 from companion.setpoints import norm, sub
@@ -28,7 +29,8 @@ from companion.setpoints import norm, sub
 # MISSION_STATE (MISSION_CURRENT.mission_state)
 MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED, MISSION_STATE_ACTIVE = 1, 2, 3
 MISSION_STATE_PAUSED, MISSION_STATE_COMPLETE = 4, 5
-STARTS_ON_GROUND = (NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH)  # items flown without a take-off first
+# items flown without a take-off first (DO_SET_MODE: a mission may start with THROW, in the hand)
+STARTS_ON_GROUND = (NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, DO_SET_MODE)
 
 
 class Mission:
@@ -172,6 +174,14 @@ class Mission:
             return None
         if cmd == DO_JUMP:
             return self._jump(item)
+        if cmd == DO_SET_MODE:  # done at once; the mission resumes after it when MISSION flies again
+            self._advance(seq, reached=True)
+            pair = (int(item.param2), int(finite_or(item.param3, 0.0)))
+            name = ctx.mode_named(*pair)
+            result = ctx.switch(name) if name is not None else ctx.deny(f"Mission: no mode {pair[0]}:{pair[1]}")
+            if not result.ok:
+                ctx.text(Severity.WARNING, f"Mission: item {seq} mode change refused, continuing")
+            return None
         if cmd == CONDITION_DELAY:
             if self._timer is None:
                 self._timer = t

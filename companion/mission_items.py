@@ -5,6 +5,8 @@
     check_mission(items, params, frame, reference)   # MissionError(code, text) for the first bad item
     x, y, z = item_position(item, frame)   # local target; None components mean "where the vehicle is"
 
+DO_SET_MODE items (param1 = 1, custom mode; param2 main, param3 sub, PX4's numbers) switch to the
+mode of those numbers when flown (companion/mission.py), e.g. 13:0 THROW at the start of a mission.
 Items are stored exactly as MISSION_ITEM_INT carries them (global x/y in degE7, local x/y in
 m * 1e4) and converted to the local frame only when executed. Commands, frames and result codes
 are numbered as MAVLink numbers them (checked against pymavlink in tests/test_vehicle_modes.py).
@@ -29,10 +31,12 @@ NAV_RETURN_TO_LAUNCH = 20
 NAV_LAND = 21
 NAV_TAKEOFF = 22
 CONDITION_DELAY = 112
+DO_SET_MODE = 176
 DO_JUMP = 177
 DO_CHANGE_SPEED = 178
 SUPPORTED_MISSION_COMMANDS = {NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND,
-                              NAV_TAKEOFF, CONDITION_DELAY, DO_JUMP, DO_CHANGE_SPEED}
+                              NAV_TAKEOFF, CONDITION_DELAY, DO_SET_MODE, DO_JUMP, DO_CHANGE_SPEED}
+CUSTOM_MODE_ENABLED = 1  # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: DO_SET_MODE's param1 must carry it
 POSITION_COMMANDS = {NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_LAND, NAV_TAKEOFF}
 # Commands whose lat/lon may be 0 (or NaN) for "here".
 UNSET_INT32 = 2**31 - 1  # a NaN x / y in MISSION_ITEM_INT
@@ -187,6 +191,13 @@ def check_item(item: MissionItem, count: int, params: ParamSet, frame: LocalFram
             raise MissionError(MISSION_INVALID_PARAM1, f"item {seq}: jump target {target} is not another item")
         if not (math.isfinite(item.param2) and item.param2 == int(item.param2) and item.param2 >= -1):
             raise MissionError(MISSION_INVALID_PARAM2, f"item {seq}: bad repeat count {item.param2}")
+    if cmd == DO_SET_MODE:
+        for value, code, what in ((item.param1, MISSION_INVALID_PARAM1, "base mode"),
+                                  (item.param2, MISSION_INVALID_PARAM2, "custom main mode")):
+            if not (math.isfinite(value) and value == int(value) and 0 <= value <= 255):
+                raise MissionError(code, f"item {seq}: bad {what} {value}")
+        if not int(item.param1) & CUSTOM_MODE_ENABLED:
+            raise MissionError(MISSION_INVALID_PARAM1, f"item {seq}: DO_SET_MODE needs a custom mode (param1 = 1)")
     if cmd == DO_CHANGE_SPEED:
         speed = item.param2
         if math.isfinite(speed) and speed > params["NAV_SPEED_MAX"]:

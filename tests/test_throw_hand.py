@@ -111,3 +111,43 @@ def test_the_literal_start_spins_the_motors_in_the_hand_when_it_is_shaken():
                  params={"TH_START_LIT": 1})
     assert motors_ran(log)  # spinning propellers in the hand that shakes it
     assert np.max(log["tm_THR_GMU"]) > 0.99
+
+
+def test_a_mission_starts_with_throw_in_the_hand_and_resumes_after_the_handover():
+    """[DO_SET_MODE 13:0, NAV_WAYPOINT, NAV_LAND] with TH_NEXT_MODE 2: armed in MISSION, the first item
+    puts the vehicle in THROW (motors stopped, no take-off first), the hand throws it, and once
+    recovered the mission goes on to the waypoint and lands."""
+    from companion.mission_items import DO_SET_MODE, FRAME_LOCAL_NED, NAV_LAND, NAV_WAYPOINT, MissionItem
+    from companion.onboard import Onboard
+    from companion.tick import OnboardTick
+    from companion.vehicle import Vehicle
+    from firmware_bridge.local import LocalSim
+    from missions.runner import vehicle_model
+    from sitl.scenario import build_world
+
+    sc = scenario_from_dict({"origin": list(ORIGIN), "vehicles": [{
+        "airframe": "ardrone2", "controller": "sliding_mode", "position": [0.0, 0.0, 1.8], "mocap": {"rate": 100.0},
+        "hand": {"profile": "throw", "after_arming": 0.5, "release_velocity": [0.5, 0.0, 5.5]}}]}, "mission toss")
+    world = build_world(sc)
+    bridge = LocalSim(world, sc.control_rate, ORIGIN).bridge(0)
+    onboard = Onboard(vehicle_model(sc.vehicles[0].airframe), "sliding_mode", "mocap")
+    v = Vehicle(onboard.model, {"TH_NEXT_MODE": 2, "LOOP_POS_HZ": sc.control_rate})
+    tick = OnboardTick(onboard, v)
+    waypoint = MissionItem(1, FRAME_LOCAL_NED, NAV_WAYPOINT, x=int(1.0e4), y=0, z=-2.5)
+    v.set_mission([MissionItem(0, 0, DO_SET_MODE, param1=1, param2=13, param3=0), waypoint,
+                   MissionItem(2, FRAME_LOCAL_NED, NAV_LAND, z=0.0)])
+    modes, reached = [], []
+    for k in range(int(25.0 * sc.control_rate)):
+        frame = bridge.sense()
+        bridge.answer(tick.commands(frame), v.armed)
+        if k == 1:
+            assert v.manager.start_scripted("MISSION").ok
+        if not modes or modes[-1] != v.mode:
+            modes.append(v.mode)
+        reached += [e.seq for e in v.drain_events() if e.kind == "reached"]
+        if k > 2 and not v.armed:
+            break
+    assert modes[:4] == ["DISARMED", "MISSION", "THROW", "MISSION"] and not v.armed
+    assert reached[:2] == [0, 1] and 2 in reached  # the DO item, the waypoint after the throw, the landing
+    assert "handed_over" in v.modes["THROW"].timeline
+    assert world.vehicles[0].body.state.p[2] < 0.2  # landed

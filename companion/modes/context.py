@@ -12,6 +12,7 @@
     ctx.idle(t, state)                    motors at idle, level -> Reference
     ctx.text(severity, text), ctx.deny(text)        STATUSTEXT (deny returns a DENIED result)
     ctx.switch(name, **args)              request another mode (as a ground station would)
+    ctx.mode_named(main, sub)             the selectable mode of those PX4 numbers (None: none)
     ctx.select(name), ctx.go_idle()       show a mode while on the ground; motors to idle on the ground
     ctx.disarm_landed(text)               motors off, on the ground
     ctx.failsafe(action, reason)          apply a failsafe action ("HOLD", "LAND", "RTL" or None)
@@ -114,6 +115,12 @@ class ModeContext:
 
     def switch(self, name: str, **args) -> CommandResult:
         return self._manager.set_mode(name, **args)
+
+    def mode_named(self, main: int, sub: int) -> str | None:
+        for mode in self._manager.modes.values():
+            if mode.SELECTABLE and (main, sub) in (mode.PX4, *mode.PX4_ALSO):
+                return mode.NAME
+        return None
 
     def select(self, name: str) -> CommandResult:
         return self._manager.select(name)

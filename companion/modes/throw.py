@@ -3,7 +3,8 @@ once the vehicle has left the hand, the toss law (§4.3, companion/control/toss.
 and holds its altitude, then the mode TH_NEXT_MODE names takes over (ArduCopter's THROW_NEXTMODE).
 
 Entered on arming (selected on the ground: DO_SET_MODE 13:0 disarmed, then arm) or by DO_SET_MODE
-13:0 while armed on the ground.  Main mode
+13:0 while armed on the ground; a mission's DO_SET_MODE 13:0 item (companion/mission.py: with
+TH_NEXT_MODE 2 the mission resumes at the next item).  Main mode
 13 is one PX4 does not use (PX4 numbers 1-11; 12 is the tests' example modes'), so any ground
 station selects it by number; `quatstack gcs mode THROW` by name.
 

@@ -3,15 +3,17 @@ once the vehicle has left the hand, the toss law (§4.3, companion/control/toss.
 and holds its altitude, then the mode TH_NEXT_MODE names takes over (ArduCopter's THROW_NEXTMODE).
 
 Entered on arming (selected on the ground: DO_SET_MODE 13:0 disarmed, then arm) or by DO_SET_MODE
-13:0 while armed on the ground; a mission's DO_SET_MODE item too (companion/mission.py).  Main mode
+13:0 while armed on the ground; a mission's DO_SET_MODE 13:0 item (companion/mission.py: with
+TH_NEXT_MODE 2 the mission resumes at the next item).  Main mode
 13 is one PX4 does not use (PX4 numbers 1-11; 12 is the tests' example modes'), so any ground
 station selects it by number; `quatstack gcs mode THROW` by name.
 
 Stages (telemetry THR_STAGE, STATUSTEXT "Throw: ..."), and `timeline` (flight time each was reached):
     1 waiting     armed, motors stopped (not idle), in the hand; disarmed after TH_WAIT_TOUT
-    2 launched    the push of (4.55) (gamma_mu > 0.5), or a drop       timeline "launched"
-    3 free fall   |a| below alpha_a after it                           "free_fall"; "motors_on" when
-                  the detector (companion/launch_detector.py) confirms the release
+    2 launched    a push (gamma_mu of (4.55) > 0.5) not yet followed by a release (back to 1 when
+                  the detector forgets it)                                 timeline "launched": the push
+    3 free fall   the detector (companion/launch_detector.py) saw the release or a drop: motors on
+                                                                       "free_fall" (its onset), "motors_on"
     4 recovering  motors on and their thrust felt (gamma_a > 0.5)      "recovering"; "upright"
     5 recovered   the law's gamma_R > TH_GR_DONE: holding the altitude "recovered"
     6 handed over to TH_NEXT_MODE once settled for TH_SETTLE            "handed_over"
@@ -22,8 +24,8 @@ only when the launch detector has seen a throw or a drop higher than TH_DROP_H, 
 set-down, a short drop or a shake.  TH_START_LIT = 1 is the thesis's start: rotor speeds times
 gamma_mu (4.56), which already spins the motors when the push begins, still in the hand.  Until
 recovered: no touchdown detection, and failsafes do not take over (a thrown vehicle is left to
-recover); afterwards they may.  The altitude held (z_usr of (4.58)) is the release point's, or
-TH_ALT above home; the attitude reference after recovery is the position hold's (the stack's
+recover); afterwards they may.  The altitude held (z_usr of (4.58)) is the throw's highest point
+(TH_ALT < 0), or TH_ALT above home; the attitude reference after recovery is the position hold's (the stack's
 controller toward the point where it recovered) when a position source is fresh, else level at the
 heading it had.
 
@@ -73,8 +75,9 @@ MODE_PARAMS = [
     Param("TH_WAIT_TOUT", 30.0, "s", "throw: disarm when not thrown this long after THROW began", min=1.0),
     Param("TH_SETTLE", 1.0, "s", "throw: after recovery, how long it must stay upright, slow and level before "
           "the handover", min=0.0),
-    Param("TH_ALT", -1.0, "m", "throw: altitude held after the throw, above home; < 0: the height where the "
-          "free fall began (the release point)", min=-1.0),
+    Param("TH_ALT", -1.0, "m", "throw: altitude held after the throw, above home; < 0: the highest point of "
+          "the throw (its apex; the release point for a throw downward): a vehicle that falls back through its "
+          "release height at the throw's speed cannot stop above it", min=-1.0),
     Param("TH_START_LIT", 0, "", "throw: 1: motors at gamma_mu (4.56) as the thesis does, spinning from the push, "
           "still in the hand; 0: only after the launch detector confirms a release or a drop",
           min=0, max=1, integer=True),
@@ -90,6 +93,7 @@ class Throw(Mode):
     DETECTS_TOUCHDOWN = False
     FAILSAFE_MAY = frozenset()  # until recovered (the instance's, set per stage)
     OVERRIDES_ATTITUDE = True
+    TELEMETRY = ("THR_STAGE", "THR_GMU", "THR_GA", "THR_GR")
     PARAMS = [*toss.PARAMS, *DETECTOR_PARAMS, *MODE_PARAMS, *_baseline_params()]
 
     def __init__(self, ctx):
@@ -212,27 +216,36 @@ class Throw(Mode):
             self.fall_z = None
         elif self.fall_z is None:
             self.fall_z = state.p[2]  # where this free fall began
-        if self.stage == WAITING and (det.pushed_at is not None or permitted or gate > 0.0):
-            self._reach(LAUNCHED, t, "launched" + (" (dropped)" if det.kind == "drop" else ""))
-        if self.stage == LAUNCHED and g_a < 0.5:
-            self._reach(FREE_FALL, t, "free fall")
-        if self.z_hold is None and self.stage >= FREE_FALL:
-            home_z = ctx.home[2] if ctx.home else 0.0
-            self.z_hold = home_z + prm["TH_ALT"] if prm["TH_ALT"] >= 0.0 else \
-                (self.fall_z if self.fall_z is not None else state.p[2])
-        if gate > 0.0 and not self.motors_on:
-            self.motors_on = True
-            self.timeline.setdefault("motors_on", t)
-            if self.stage < FREE_FALL:
-                self.stage = FREE_FALL  # the literal start: motors in the hand
-            ctx.detector.airborne()
-            ctx.text(Severity.INFO, "Throw: motors on")
+        if not self.motors_on:
+            if gate > 0.0:
+                self._launched(t, det)
+            else:  # a push shows as "launched" until the detector forgets it (a shake)
+                self.stage = LAUNCHED if det.pushed_at is not None else WAITING
+        if self.stage >= FREE_FALL:
+            if prm["TH_ALT"] >= 0.0:
+                self.z_hold = (ctx.home[2] if ctx.home else 0.0) + prm["TH_ALT"]
+            elif self.z_hold is None:
+                self.z_hold = self.fall_z if self.fall_z is not None else state.p[2]
+            elif self.stage < RECOVERED:  # the highest point of the throw so far
+                self.z_hold = max(self.z_hold, state.p[2])
         if self.motors_on and self.stage == FREE_FALL and g_a >= 0.5 and (det.launched_at is not None or gate > 0):
             self._reach(RECOVERING, t, "recovering")
         if self.stage >= RECOVERING and step.upright:
             self.timeline.setdefault("upright", t)
         if self.stage == RECOVERING and step.recovered:
             self._recovered(t, state)
+
+    def _launched(self, t: float, det: LaunchDetector) -> None:
+        """The motor gate opened: the detector saw the release (or a drop); TH_START_LIT or the baseline
+        opened it themselves.  The timeline gets the push and the fall's onset, as the detector saw them."""
+        self.motors_on = True
+        self.timeline.setdefault("launched", det.pushed_at if det.pushed_at is not None and det.kind != "drop" else t)
+        self.timeline.setdefault("free_fall", det.fall_started if det.fall_started is not None else t)
+        self.timeline.setdefault("motors_on", t)
+        self.stage = FREE_FALL
+        self.ctx.detector.airborne()
+        how = {"throw": "thrown", "drop": "dropped"}.get(det.kind, "gate open")
+        self.ctx.text(Severity.INFO, f"Throw: launched ({how}), free fall: motors on")
 
     def _recovered(self, t: float, state: VehicleState) -> None:
         ctx = self.ctx

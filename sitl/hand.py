@@ -284,10 +284,6 @@ class Hand:
     def __init__(self, profile, hold: float = 1.0, after_arming: float = -1.0):
         self.profile, self.hold, self.after_arming = profile, hold, after_arming
 
-    @property
-    def name(self) -> str:
-        return type(self.profile).__name__.lower()
-
     def start_time(self, armed_at: float | None) -> float | None:
         """When the action starts (s of world time), None while waiting for the arming."""
         if self.after_arming < 0.0:

@@ -363,9 +363,10 @@ def test_a_hand_needs_a_height_and_mode_excludes_a_trajectory(tmp_path):
         load_scenario(path)
 
 
-def test_help_scenario_lists_every_hand_key_with_its_unit(capsys):
+def test_help_scenario_lists_every_hand_key_with_its_unit_default_and_range(capsys):
     assert main(["run", "--help-scenario"]) == 0
     text = capsys.readouterr().out
     for line in ("[hand]", "after_arming [s]:", "release_velocity [m/s]:", "release_rates [rad/s]:",
-                 "push_peak_g [g]:", "mode:"):
+                 "push_peak_g [g]:", "mode:", "(default 0.0; 0 to 0.5)", "(default 3.0; 1.5 to 10)",
+                 "(default 'throw'; one of 'hold', 'throw', 'drop', 'carry', 'shake', 'set_down')"):
         assert line in text

@@ -182,14 +182,29 @@ def read_toml(path: str | Path) -> dict:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
 
 
+def _limits(spec: Field) -> str:
+    """The values a field accepts, in words ('' when any of its kind)."""
+    if spec.choices is not None:
+        return "one of " + ", ".join(map(repr, spec.choices))
+    if spec.min is not None and spec.max is not None:
+        return f"{spec.min:g} to {spec.max:g}"
+    if spec.min is not None:
+        return f">= {spec.min:g}"
+    if spec.max is not None:
+        return f"<= {spec.max:g}"
+    return ""
+
+
 def describe(schema: dict, indent: str = "") -> list[str]:
-    """Human-readable reference of a schema (used by docs and --help epilogs)."""
+    """Human-readable reference of a schema (used by docs and --help epilogs): per key its unit,
+    meaning, default and accepted range."""
     lines = []
     for key, spec in schema.items():
         if isinstance(spec, Field):
             default = "required" if spec.default is REQUIRED else f"default {spec.default!r}"
             unit = f" [{spec.unit}]" if spec.unit else ""
-            lines.append(f"{indent}{key}{unit}: {spec.doc} ({default})")
+            limits = _limits(spec)
+            lines.append(f"{indent}{key}{unit}: {spec.doc} ({default}{'; ' + limits if limits else ''})")
         elif isinstance(spec, Table):
             lines.append(f"{indent}[{key}] {spec.doc}")
             lines.extend(describe(spec.schema, indent + "  "))

@@ -98,6 +98,15 @@ def test_the_push_lasts_0_1_to_0_3_s_and_peaks_at_2_to_4_g(tmp_path, vx, vz):
     assert all(abs(g - 1.0) < 1e-9 for t, g in trace if t < 0.5)  # held still before
 
 
+@pytest.mark.parametrize("push", [0.1, 0.2, 0.3])
+def test_an_asked_push_duration_is_the_push_s_length(tmp_path, push):
+    world = world_of(tmp_path, THROW.format(vx=0.0, vz=3.0) + f"push_duration = {push}")
+    trace = []
+    vehicle = step_to_release(world, lambda w: trace.append((w.t, accel_g(w.vehicles[0].body))))
+    first = min(t for t, g in trace if g > 1.0 + 1e-9)  # the first step of the push past its start
+    assert release_time(vehicle) - (first - DT) == pytest.approx(push, abs=DT)
+
+
 def test_release_state_is_exactly_the_asked_one_and_the_accelerometer_drops_to_zero(tmp_path):
     world = world_of(tmp_path, THROW.format(vx=0.5, vz=4.0))
     vehicle = step_to_release(world)

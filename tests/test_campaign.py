@@ -321,7 +321,7 @@ def test_the_documented_cluster_commands_run_a_campaign(tmp_path):
         words = shlex.split(campaign)
         words[words.index("--trials") + 1] = "6"
         words[words.index("--out") + 1] = str(tmp_path / "cluster")
-        proc = quatstack(*words[2:], "--quiet")
+        proc = quatstack(*words[1:], "--quiet")
         assert proc.returncode == 0, proc.stderr[-3000:]
         assert f"dask cluster at tcp://127.0.0.1:{port}" in proc.stdout
         cluster_rows = json.loads((tmp_path / "cluster" / "trials.json").read_text())["rows"]
@@ -334,3 +334,29 @@ def test_the_documented_cluster_commands_run_a_campaign(tmp_path):
                 os.killpg(server.pid, signal.SIGKILL)
     local = rows_on(LocalEngine(1), load_campaign(words[2]), trial_specs(0, 6))
     assert cluster_rows == local
+
+
+# ---------------------------------------------------------------- the docs' examples
+
+
+def test_the_documented_campaign_table_loads_and_flies(tmp_path):
+    """docs/campaigns.md's [campaign] block on tumble_campaign's nominal scenario: every kind of
+    draw lands, the choice of controller included, and two trials fly."""
+    block = re.search(r"```toml\n(\[campaign\].*?)```", (ROOT / "docs" / "campaigns.md").read_text(), re.S).group(1)
+    nominal = short_campaign(tmp_path).read_text().split("[campaign]")[0]
+    path = tmp_path / "documented.toml"
+    path.write_text(nominal + block)
+    campaign = load_campaign(path)
+    assert [d.dist for d in campaign.draws] == ["uniform", "so3", "direction", "direction", "choice"]
+    assert campaign.summary == {"plot": "generic", "x": "vehicles.0.position[2]", "y": "max_tilt_deg",
+                                "metric": "rms_position_error"}
+    rows = [run_trial(campaign, spec) for spec in trial_specs(0, 2)]
+    for row in rows:
+        check_row(campaign, row)
+        assert row["controller"] == row["vehicles.0.controller"] in ("sliding_mode", "bounded")
+        assert math.hypot(row["wind.mean[0]"], row["wind.mean[1]"]) <= 3.0 and "wind.mean[2]" not in row
+
+
+def test_the_documented_replay_seed_is_trial_0_of_seed_0():
+    text = (ROOT / "docs" / "campaigns.md").read_text()
+    assert f"quatstack run tumble_campaign --trial {trial_seeds(0, 1)[0]} " in text

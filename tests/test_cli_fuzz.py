@@ -58,7 +58,13 @@ number = NOT_NUMBERS + NOT_POSITIVE
 CASES = {
     "run": (["run", "hover", "--quiet"], [
         option("--duration", number), option("--param", ["X", "=1", "SF_KPT_X", "SF_KPT_X=abc", "NO_SUCH=1"]),
-        option("--controller", ["no_such_controller", ""]), unknown_option()]),
+        option("--controller", ["no_such_controller", ""]), option("--trial", ["abc", "-1", "1.5", "9" * 20, "5"]),
+        unknown_option()]),
+    "campaign": (["campaign", "tumble_campaign", "--trials", "1", "--quiet"], [
+        option("--trials", NOT_NUMBERS + NOT_POSITIVE + ["1.5"]), option("--seed", ["abc", "-1", "1.5", "9" * 20]),
+        option("--workers", ["0", "-2", "abc"]), option("--engine", ["ray", ""]), option("--scheduler", ["tcp://x:1"]),
+        option("--controller", ["no_such"]), option("--param", ["NO_SUCH=1", "X"]), unknown_option()]),
+    "campaign file": (["campaign", MISSING], [st.just([])]),
     "run file": (["run", MISSING], [st.just([])]),
     "scenarios": (["scenarios"], [unknown_option(), spare_positional()]),
     "airframes": (["airframes"], [unknown_option(), spare_positional()]),

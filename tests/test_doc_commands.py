@@ -170,18 +170,19 @@ BENCH = {
     ".venv/bin/python bench/latency.py --sim-seconds 30 --repeat 3 --kinds fly --pin split":
         "--sim-seconds 1 --repeat 1 --kinds fly --pin split",
     ".venv/bin/python bench/realtime_jitter.py --seconds 20 --repeat 3": "--seconds 1 --warmup 1 --rates 250 --repeat 1",
+    ".venv/bin/python bench/campaign.py": "--trials 2 --repeat 1",
 }
 # what each benchmark's table starts with (its header line)
 BENCH_TABLE = {
     "sim_speed.py": "physics steps/s", "quat_ops.py": "numpy/pure", "controller_cost.py": "us/update",
     "kalman_cost.py": "filterpy µs", "controllers.py": "wrote", "onboard_tick.py": "µs per frame",
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
-    "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us",
+    "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "campaign.py": "trials/s (runs)",
 }
 
 # Commands that run to their end, as written, in the scratch directory (test_finishing_commands).
 FINISHING = {"quatstack run", "quatstack scenarios", "quatstack airframes", "quatstack params", "quatstack --help",
-             ".venv/bin/python -c"}
+             "quatstack campaign", ".venv/bin/python -c"}
 
 # Commands (and blocks) that another test runs, more thoroughly than a rerun here would.
 ELSEWHERE = {
@@ -201,6 +202,12 @@ ELSEWHERE = {
         "tests/test_bridges_fc.py::test_fc_bridge_flies_a_hover_and_a_waypoint_against_the_emulated_flight_controller",
     'docs/scenarios.md: name = "windy_hover"':
         "tests/test_scenarios_cli.py::test_the_documented_example_scenario_loads_and_flies",
+    "docs/campaigns.md: [campaign]": "tests/test_campaign.py::test_the_documented_campaign_table_loads_and_flies",
+    "dask scheduler --port 8786": "tests/test_campaign.py::test_the_documented_cluster_commands_run_a_campaign",
+    "dask worker tcp://HEAD:8786 --nworkers 2 --nthreads 1":
+        "tests/test_campaign.py::test_the_documented_cluster_commands_run_a_campaign",
+    "quatstack campaign tumble_campaign --trials 1000 --engine dask --scheduler tcp://HEAD:8786 --out out/tumble":
+        "tests/test_campaign.py::test_the_documented_cluster_commands_run_a_campaign",
 }
 
 # What cannot run here, and why.  Keep it short.
@@ -214,6 +221,7 @@ CANNOT_RUN = {
     "pip install rotorpy": "needs PyPI; rotorpy is a dev dependency, installed by make setup",
     "pip install pyinstrument; pyinstrument -m missions.cli run SCENARIO": "needs PyPI; not a dependency",
     "pip install py-spy": "needs PyPI; not a dependency (bench/sitl_mavlink.py --profile uses it)",
+    "pip install 'quatstack[cluster]'": "needs PyPI; the cluster extra (distributed) is in the dev install, make setup",
     "docs/bridges.md: companion board (Raspberry Pi, Jetson)              PX4 flight controller":
         "a wiring diagram: a companion on a serial port (/dev/ttyAMA0) of a real PX4 board",
 }
@@ -341,6 +349,7 @@ def run_here(shell: Shell, command: str, timeout: float = 120, cwd: Path | None 
 KEY_OUTPUT = {  # what a finishing command must print, by its first words
     "quatstack run --help-scenario": "metrics", "quatstack run": "position error", "quatstack scenarios": "thesis_circle",
     "quatstack airframes": "thesis_quad", "quatstack params": "CTL_FF_ACC", "quatstack --help": "sitl",
+    "quatstack campaign --help": "examples:", "quatstack campaign": "trials/s",
     ".venv/bin/python -c": "",
 }
 PLACEHOLDER_FILLED = {"load_airframe('NAME')": "load_airframe('f450')"}  # docs/airframes.md: any airframe
@@ -357,6 +366,8 @@ def test_finishing_commands(shell, command):
     assert KEY_OUTPUT[head] in out, out
     for written in re.findall(r"--(?:plot|json|csv) (\S+)", command):
         assert (shell.dir / written).stat().st_size > 0
+    for written in re.findall(r"quatstack campaign .*--out (\S+)", command):  # its rows and its figure
+        assert all((shell.dir / written / name).stat().st_size > 0 for name in ("trials.csv", "summary.png"))
     if "Q_TALIGN_LIT=1" in command:  # "the literal (2.40) reading: diverges"
         assert "CRASHED" in out or "diverged" in out, out
 

@@ -175,7 +175,7 @@ EXAMPLES = help_examples()
 
 def test_every_help_example_is_run():
     assert set(EXAMPLES) == {"quatstack run", "quatstack up", "quatstack sitl", "quatstack companion",
-                             "quatstack gcs", "quatstack fc-emulator"}
+                             "quatstack gcs", "quatstack fc-emulator", "quatstack campaign"}
     for examples in EXAMPLES.values():  # and each parses, so a renamed option is caught here too
         for line in examples:
             for command in line.split(" && "):
@@ -188,6 +188,16 @@ def test_run_examples(shell, line):
     shell.run(line)
     outputs = [w for w in shlex.split(line) if w.startswith("out/")]
     assert outputs and all((shell.dir / w).stat().st_size > 0 for w in outputs)
+
+
+@pytest.mark.parametrize("line", EXAMPLES["quatstack campaign"])
+def test_campaign_examples(shell, line):
+    shell.run(line)
+    words = shlex.split(line)
+    out = shell.dir / words[words.index("--out") + 1]
+    rows = (out / "trials.csv").read_text().splitlines()
+    assert len(rows) == 1 + int(words[words.index("--trials") + 1])  # a header and a row per trial
+    assert (out / "summary.png").stat().st_size > 0
 
 
 @pytest.mark.parametrize("line", EXAMPLES["quatstack up"] + EXAMPLES["quatstack sitl"])

@@ -62,9 +62,9 @@ def _rate_by_bin(ax, rows, name: str) -> None:
                 counts.append(inside.size)
                 errors.append(math.sqrt(p * (1 - p) / inside.size))
         ax.errorbar(centres, rates, yerr=errors, fmt="o-", color="tab:blue", capsize=3)
-    for c, r, n in zip(centres, rates, counts):
-        ax.annotate(str(n), (c, r), textcoords="offset points", xytext=(0, 6), ha="center", fontsize=7, color="0.35")
-    ax.set_ylim(-0.05, 1.12)
+    for c, n in zip(centres, counts):  # each bin's count along the bottom, clear of the error bars
+        ax.text(c, -0.08, str(n), ha="center", va="center", fontsize=7, color="0.35")
+    ax.set_ylim(-0.14, 1.05)
     ax.set_xlabel(name)
     ax.set_ylabel("success rate")
     ax.set_title("success rate (n per bin)")

@@ -110,8 +110,8 @@ FLIGHT_SCHEMA = {
                                                "wind.mean[0:2]) and dist is " + DIST_DOC),
         "summary": Table({
             "plot": Field(str, default="generic", choices=tuple(SUMMARY_PLOTS), doc="the figure of summary.png"),
-            "x": Field(str, default="", doc="column of the success rate's x axis (default: the first drawn number)"),
-            "y": Field(str, default="", doc="second column, against x (default: the second drawn number)"),
+            "x": Field(str, default="", doc="column of the success rate's x axis; '': the first drawn number"),
+            "y": Field(str, default="", doc="column plotted against x, trial by trial; '': the second drawn number"),
             "metric": Field(str, default="max_position_error", doc="column whose histogram is drawn"),
         }, doc="summary.png of `quatstack campaign`"),
     }, optional=True, doc="Monte-Carlo campaign of this scenario: `quatstack campaign`, docs/campaigns.md"),

@@ -18,10 +18,10 @@ DESCRIPTION = ("Run independent trials of a scenario whose random parts its [cam
                "replays it) and DIR/summary.png.")
 EPILOG = """\
 examples:
-  quatstack campaign tumble_campaign --trials 20 --out out/tumble
-  quatstack campaign tumble_campaign --trials 20 --seed 7 --workers 2 --out out/tumble7
-  quatstack campaign tumble_campaign --trials 12 --engine dask --workers 2 --out out/tumble_dask
-  quatstack campaign tumble_campaign --trials 12 --controller bounded --quiet --out out/bounded
+  quatstack campaign tumble_campaign --trials 10 --out out/tumble
+  quatstack campaign tumble_campaign --trials 10 --seed 7 --workers 2 --out out/tumble7
+  quatstack campaign tumble_campaign --trials 6 --engine dask --workers 2 --out out/tumble_dask
+  quatstack campaign tumble_campaign --trials 6 --controller bounded --quiet --out out/bounded
 
 A trial is fixed by its seed (the `seed` column): `quatstack run SCENARIO --trial SEED` flies it
 again, the same row, and `--plot` draws it. The same --seed gives the same trials on every engine

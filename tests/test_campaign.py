@@ -237,6 +237,14 @@ def test_the_dask_engine_without_distributed_names_the_extra(tmp_path):
                                    "pip install 'quatstack[cluster]'")
 
 
+def test_a_scheduler_address_that_is_no_scheduler_is_one_line(tmp_path):
+    proc = quatstack("campaign", short_campaign(tmp_path), "--trials", "2", "--engine", "dask", "--scheduler",
+                     "nonsense::", "--out", tmp_path / "out")
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.startswith("quatstack: error: --scheduler nonsense::: cannot reach a Dask scheduler there")
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
 # ---------------------------------------------------------------- engines
 
 

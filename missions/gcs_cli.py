@@ -9,7 +9,7 @@ protocols, live monitor, whole flights).
 
 Every error is one line on stderr (`quatstack gcs: error: ...`), never a traceback.
 The pymavlink client (missions/gcs_client.py) is the default; `--client mavsdk`
-(missions/gcs_mavsdk.py) does upload, download, clear, start, arm, disarm and monitor.
+(missions/gcs_mavsdk.py) does upload, download, clear, start, arm, disarm, mode and monitor.
 Formats and the full reference: docs/gcs.md.
 """
 
@@ -25,7 +25,7 @@ from vocabulary.connections import GRAMMAR as CONNECTION_GRAMMAR
 # pymavlink is imported only when a gcs command runs, so that `quatstack run` starts fast;
 # this repeats missions.gcs_client's (a test checks that they agree)
 DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"
-MAVSDK_COMMANDS = ("upload", "download", "clear", "start", "arm", "disarm", "monitor")
+MAVSDK_COMMANDS = ("upload", "download", "clear", "start", "arm", "disarm", "mode", "monitor")
 
 GCS_EPILOG = f"""\
 connection strings (pymavlink mavutil grammar):

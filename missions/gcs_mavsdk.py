@@ -6,6 +6,7 @@
         await gcs.clear()               # mission_raw.clear_mission
         await gcs.start()               # mission_raw.start_mission (MAVSDK picks the command)
         await gcs.arm(force) / disarm() # action.arm / arm_force / disarm
+        await gcs.set_mode(name) -> (main, sub), confirmed   # DO_SET_MODE through MavlinkDirect
         await gcs.monitor(duration, on_line)  # telemetry + mission progress subscriptions
         await gcs.import_plan_text(text) -> MAVSDK's own reading of a .plan (for cross-checks)
 
@@ -18,6 +19,11 @@ MAVSDK equivalent and is refused).  MAVSDK finds a vehicle by a HEARTBEAT from c
 then asks it for AUTOPILOT_VERSION; a vehicle that does not answer commands (COMMAND_ACK) makes
 MAVSDK's calls time out.  MAVSDK's failures (MissionRawError, ActionError) become GcsError naming
 MAVSDK's result.
+
+Modes: MAVSDK's `action` and `offboard` plugins select only the modes MAVSDK knows by name; a
+custom mode of the companion's own (THROW, ...) is selected with MAV_CMD_DO_SET_MODE sent through
+MAVSDK's `mavlink_direct` plugin (`send_command`: COMMAND_LONG as JSON, retried until its
+COMMAND_ACK), and confirmed from the HEARTBEAT's custom_mode heard through the same plugin.
 """
 
 from __future__ import annotations
@@ -28,9 +34,12 @@ import sys
 import time
 from typing import Callable
 
-from missions.gcs_client import GcsError, GcsTimeout, GcsUsageError, check_connection
+from missions.gcs_client import GcsError, GcsTimeout, GcsUsageError, check_connection, parse_mode
 from missions.mission_files import Mission, PlanItem, format_wpl, write_mission
 
+from vocabulary import px4_modes
+
+DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAV_RESULT_ACCEPTED = 176, 1, 0
 MAVSDK_STARTUP_S = 3.0  # MAVSDK's first calls wait for AUTOPILOT_VERSION and its own handshakes
 
 
@@ -148,6 +157,43 @@ class MavsdkGcs:
     async def disarm(self) -> None:
         await self._call("disarm", self._action().disarm())
 
+    async def set_mode(self, name: str) -> tuple[tuple[int, int], bool]:
+        """DO_SET_MODE (param1 = custom mode enabled, param2/3 = PX4 main/sub mode) for a mode name or
+        MAIN[:SUB]; then wait up to `timeout` for a HEARTBEAT showing it. -> ((main, sub), confirmed)."""
+        import json
+
+        from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+        from mavsdk.plugins.mavlink_direct import MavlinkMessage
+        main, sub = parse_mode(name)
+        direct = MavlinkDirectAsync(self.system)
+        wanted = px4_modes.encode(main, sub)
+
+        async def shown() -> bool:
+            async for message in direct.subscribe_message("HEARTBEAT"):
+                if message.system_id == self.sysid and json.loads(message.fields_json).get("custom_mode") == wanted:
+                    return True
+            return False
+
+        watcher = asyncio.create_task(shown())  # listening before the command goes out
+        try:
+            fields = {"target_system": self.sysid, "target_component": 1, "command": DO_SET_MODE,
+                      "confirmation": 0, "param1": float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                      "param2": float(main), "param3": float(sub), "param4": 0.0, "param5": 0.0,
+                      "param6": 0.0, "param7": 0.0}
+            command = MavlinkMessage("COMMAND_LONG", 0, 0, self.sysid, 1, json.dumps(fields))
+            ack = await self._call(f"mode {name}", direct.send_command(command))
+            result = json.loads(ack.fields_json).get("result")
+            if result != MAV_RESULT_ACCEPTED:
+                raise GcsError(f"mode {name} (MAVSDK): refused, MAV_RESULT {result}")
+            try:
+                confirmed = await asyncio.wait_for(asyncio.shield(watcher), self.timeout)
+            except asyncio.TimeoutError:
+                confirmed = False
+        finally:
+            watcher.cancel()
+            await asyncio.gather(watcher, return_exceptions=True)
+        return (main, sub), confirmed
+
     async def import_plan_text(self, text: str) -> list:
         """MAVSDK's own reading of a .plan (its raw items, x / y as int32)."""
         data = await self._call("import .plan", self._mission_raw().import_qgroundcontrol_mission_from_string(text))
@@ -246,6 +292,10 @@ async def _run(args, mission: Mission | None) -> int:
         elif command == "disarm":
             await gcs.disarm()
             _say("disarmed (MAVSDK)")
+        elif command == "mode":
+            (main, sub), confirmed = await gcs.set_mode(args.name)
+            _say(f"mode {args.name} ({main}:{sub})" + (" (HEARTBEAT confirms, MAVSDK)" if confirmed else
+                                                       " accepted, but no HEARTBEAT shows it yet (MAVSDK)"))
         elif command == "monitor":
             try:
                 await gcs.monitor(args.duration, _say)

@@ -780,3 +780,18 @@ def test_plan_written_for_mavsdk_parses_back():
     items = renumber([i for i in sample_items() if i.frame != 1])
     mission = parse_plan(_plan_text(items))
     assert all(same_item(a, b) for a, b in zip(mission.items, items))
+
+
+def test_mavsdk_cli_sets_a_custom_mode_through_mavlink_direct(vehicle, capsys):
+    """MAVSDK's flight-mode calls know only PX4's own modes: `mode` sends DO_SET_MODE through the
+    mavlink_direct plugin and waits for the HEARTBEAT to show it."""
+    port = free_udp_port()
+    v = vehicle(port)
+    conn = ["--client", "mavsdk", "--connect", f"udpin:127.0.0.1:{port}", "--timeout", "10"]
+    assert run_cli(*conn, "mode", "12:3") == 0
+    assert "mode 12:3 (12:3) (HEARTBEAT confirms, MAVSDK)" in capsys.readouterr().out
+    kind, command, params, _ = v.commands[-1]
+    assert command == mavlink.MAV_CMD_DO_SET_MODE and params[:3] == [1.0, 12.0, 3.0]
+    assert v.custom_mode == 12 << 16 | 3 << 24
+    assert run_cli(*conn, "mode", "Hold") == 0
+    assert v.custom_mode == 4 << 16 | 3 << 24

@@ -37,13 +37,17 @@ from companion.vehicle import Vehicle
 async def run_onboard(model: VehicleModel, bridge, links: list[str], sysid: int = 1,
                       state_dir: str | Path | None = None, controller: str = "state_feedback",
                       estimator: str = "auto", origin=None, use_truth: bool = False,
-                      duration: float | None = None, on_tick=None, announce=None) -> dict:
+                      duration: float | None = None, on_tick=None, announce=None,
+                      params: dict | None = None) -> dict:
     """Fly until the bridge closes, `duration` seconds of firmware time pass, or cancellation.
     origin: (lat deg, lon deg, alt m) fixes the local frame's origin (NAV_ORIGIN_SRC 1); None: auto.
     announce(text): the start-up line and what the sensors decided (estimator, origin), for a console.
+    params: {NAME: value} set as a ground station's PARAM_SET would (kept in the state directory).
     Returns a small summary (ticks, last time, mode)."""
     process = OnboardProcess(model, bridge, links, sysid, state_dir, controller, estimator, origin, use_truth,
                              announce=announce)
+    for name, value in (params or {}).items():
+        process.server.params.set(name, value)
     await process.start()
     return await process.fly(duration, on_tick)
 

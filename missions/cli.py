@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from missions.cli_parser import OneLineErrorParser, positive_float
+from missions.cli_parser import OneLineErrorParser, param_assignment, positive_float
 from vocabulary.toml_schema import ConfigError
 
 RUN_EPILOG = """\
@@ -24,16 +24,6 @@ tilt and whether the vehicle crashed. --csv writes one row per control step: gro
 controller used (est_*), thrust, torques and motor commands (u_i). Frames: x north, y west,
 z up; q body->inertial, scalar first. `quatstack run --help-scenario` lists every key.
 """
-
-
-def _parse_param(text: str) -> tuple[str, float]:
-    name, sep, value = text.partition("=")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
-    try:
-        return name.strip().upper(), float(value)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{name}: value {value!r} is not a number") from None
 
 
 def _check_writable(option: str, path) -> None:
@@ -249,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=positive_float, metavar="S",
                      help="override the scenario's duration, seconds (> 0, past the metrics window's start)")
     run.add_argument("--controller", metavar="NAME", help="override every vehicle's controller")
-    run.add_argument("--param", action="append", type=_parse_param, metavar="NAME=VALUE",
+    run.add_argument("--param", action="append", type=param_assignment, metavar="NAME=VALUE",
                      help="override a parameter on every vehicle (repeatable); `quatstack params` lists them")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--fail-on-crash", action="store_true", help="exit 1 if any vehicle crashed")

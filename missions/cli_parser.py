@@ -46,3 +46,14 @@ def check_origin(origin, option: str = "--origin") -> tuple[float, float, float]
         raise argparse.ArgumentTypeError(f"{option} {lat:g} {lon:g} {alt:g}: expected latitude -90..90, "
                                          f"longitude -180..180 and altitude -1000..10000 m")
     return (lat, lon, alt)
+
+
+def param_assignment(text: str) -> tuple[str, float]:
+    """NAME=VALUE of a --param option -> (NAME upper case, value)."""
+    name, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        return name.strip().upper(), float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{name}: value {value!r} is not a number") from None

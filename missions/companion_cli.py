@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from missions.cli_parser import check_origin, positive_float, system_id
+from missions.cli_parser import check_origin, param_assignment, positive_float, system_id
 
 DESCRIPTION = """\
 Run the onboard process of one vehicle: it reads sensors from the flight controller (or the
@@ -62,6 +62,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "the first good GPS fix, else NAV_ORIGIN_* with motion capture; docs/estimation.md)")
     p.add_argument("--truth", action="store_true",
                    help="fly on the simulator's ground truth (HIL_STATE_QUATERNION) instead of motion capture")
+    p.add_argument("--param", action="append", type=param_assignment, metavar="NAME=VALUE", default=[],
+                   help="set a parameter at start, as a ground station's PARAM_SET would (repeatable; "
+                        "kept in --state-dir); `quatstack params` lists them")
     p.add_argument("--duration", type=positive_float, default=None, metavar="S",
                    help="stop after S seconds of firmware time")
     p.set_defaults(func=run)
@@ -91,6 +94,11 @@ def run(args) -> int:
     except ConfigError as exc:
         print(f"quatstack companion: error: {exc}", file=sys.stderr)
         return 2
+    unknown = [name for name, _ in args.param if name not in _all_param_names()]
+    if unknown:
+        print(f"quatstack companion: error: --param {unknown[0]}: no such parameter (`quatstack params` "
+              f"lists them)", file=sys.stderr)
+        return 2
     state_dir = Path(args.state_dir or Path.home() / ".local" / "state" / "quatstack" / f"sys{args.sysid}")
     state_dir.mkdir(parents=True, exist_ok=True)
     links = args.gcs or ["udpout:127.0.0.1:14550", f"udpout:127.0.0.1:{14540 + args.sysid - 1}"]
@@ -110,7 +118,7 @@ def run(args) -> int:
         summary = run(_until_terminated(run_onboard(
             vehicle_model(airframe), bridge, links, sysid=args.sysid, state_dir=state_dir,
             controller=args.controller, estimator=args.estimator, origin=origin, use_truth=args.truth,
-            duration=args.duration, announce=lambda text: print(f"companion sys{args.sysid}: {text}", flush=True))))
+            duration=args.duration, params=dict(args.param), announce=lambda text: print(f"companion sys{args.sysid}: {text}", flush=True))))
     except (BridgeError, LinkError) as exc:
         print(f"quatstack companion: error: {exc}", file=sys.stderr)
         return 1
@@ -122,6 +130,12 @@ def run(args) -> int:
     print(f"companion sys{args.sysid}: {summary['ticks']} ticks, stopped at t = {summary['t']:.2f} s "
           f"in {summary['mode']}; state in {state_dir}")
     return 0
+
+
+def _all_param_names() -> set[str]:
+    from companion.onboard import vehicle_params as onboard_params
+    from companion.vehicle import vehicle_params
+    return {p.name for p in (*onboard_params(), *vehicle_params())}
 
 
 async def _until_terminated(flight):

@@ -185,6 +185,8 @@ class Launch:
                     "--fc", self.sim_addresses[i], "--sysid", str(sysid), "--controller", spec.controller,
                     "--estimator", spec.estimator, "--origin", *map(str, self.scenario.origin),
                     "--state-dir", str(self.state_root / f"sys{sysid}")]
+            for name, value in (spec.params or {}).items():
+                args += ["--param", f"{name}={value!r}"]  # the scenario's [vehicles.params]
             if spec.mocap is None and spec.estimator != "ins":
                 args.append("--truth")  # no motion capture: fly on ground truth (ins flies on its sensors)
             for link in links:

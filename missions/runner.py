@@ -101,9 +101,12 @@ class Pilot:
 def make_pilot(scenario: Scenario, spec: VehicleSpec, bridge: LocalBridge) -> Pilot:
     """Onboard pipeline + vehicle for one scenario vehicle, flying its trajectory from t = 0."""
     # the attitude and position loops run on every control tick unless the scenario sets their rates
-    params = {"LOOP_ATT_HZ": scenario.control_rate, **(spec.params or {})}
+    flight_logic = {p.name for p in Vehicle.PARAMS}  # the scenario's params go where they belong
+    given = spec.params or {}
+    params = {"LOOP_ATT_HZ": scenario.control_rate, **{k: v for k, v in given.items() if k not in flight_logic}}
     onboard = Onboard(vehicle_model(spec.airframe), spec.controller, spec.estimator, params)
-    vehicle = Vehicle(onboard.model, {"LOOP_POS_HZ": scenario.control_rate, **origin_params(scenario.origin)})
+    vehicle = Vehicle(onboard.model, {"LOOP_POS_HZ": scenario.control_rate, **origin_params(scenario.origin),
+                                      **{k: v for k, v in given.items() if k in flight_logic}})
     # no motion capture in the scenario: mocap/kalman fly on ground truth; ins never does
     use_truth = spec.mocap is None and spec.estimator != "ins"
     tick = OnboardTick(onboard, vehicle, use_truth=use_truth)

@@ -187,3 +187,24 @@ def test_up_in_a_scripts_background_stops_on_sigterm_with_every_child(tmp_path):
     # each child ended on the signal itself, cleanly, not on the SIGKILL that follows a stop timeout
     assert "companion sys1: stopped (SIGTERM)" in (state / "companion-sys1.log").read_text()
     assert "simulated " in (state / "sitl.log").read_text()
+
+
+def test_up_gives_each_companion_its_scenarios_parameters(tmp_path):
+    """A scenario's [vehicles.params] reach the companion process (its --param), as in `quatstack run`;
+    a ground station reads them back over the PARAM protocol."""
+    from missions.gcs_client import GcsClient
+    scenario = tmp_path / "tuned.toml"
+    scenario.write_text('name = "tuned"\n[[vehicles]]\nposition = [0.0, 0.0, 0.0]\ncontroller = "sliding_mode"\n'
+                        '[vehicles.params]\nMIS_TAKEOFF_ALT = 3.5\nSM_RAMP = 0.3\n')
+    launch = Launch(scenario, gcs_port=None, api_base=None, sim_base=0, state_root=tmp_path / "state")
+    with launch:
+        with GcsClient(f"udpin:127.0.0.1:{launch.gcs_port}", timeout=20.0) as gcs:
+            assert gcs.param_get("MIS_TAKEOFF_ALT").value == pytest.approx(3.5)  # the flight logic's
+            assert gcs.param_get("SM_RAMP").value == pytest.approx(0.3)  # a controller's
+
+
+def test_companion_refuses_an_unknown_parameter_in_one_line(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "missions.cli", "companion", "--param", "NO_SUCH=1",
+                           "--state-dir", str(tmp_path)], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stderr.strip().splitlines() == [
+        "quatstack companion: error: --param NO_SUCH: no such parameter (`quatstack params` lists them)"]

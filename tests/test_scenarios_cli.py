@@ -160,3 +160,20 @@ def test_the_documented_example_scenario_loads_and_flies(tmp_path):
     result = run_scenario(scenario, duration=3.0)
     assert not result.metrics["vehicle1"]["crashed"]
     assert result.logs["vehicle1"]["p_z"][-1] > 0.5  # took off
+
+
+def test_a_scenarios_flight_logic_parameters_reach_the_vehicle(tmp_path):
+    """[vehicles.params] may name any vehicle parameter: the controller's and estimator's go to the
+    onboard pipeline, the mode manager's and the modes' (here VEH_IDLE_THR) to the flight logic."""
+    from missions.runner import make_pilot
+    from firmware_bridge.local import LocalSim
+    from sitl.scenario import build_world
+    path = tmp_path / "tuned.toml"
+    path.write_text('name = "tuned"\nduration = 1.0\n[[vehicles]]\nposition = [0.0, 0.0, 1.0]\n'
+                    '[vehicles.trajectory]\nkind = "hover"\npoint = [0.0, 0.0, 1.0]\n'
+                    '[vehicles.params]\nVEH_IDLE_THR = 0.2\nCTL_FF_ACC = 0\n')
+    scenario = load_scenario(path)
+    sim = LocalSim(build_world(scenario), scenario.control_rate, scenario.origin)
+    pilot = make_pilot(scenario, scenario.vehicles[0], sim.bridge(0))
+    assert pilot.vehicle.params["VEH_IDLE_THR"] == 0.2
+    assert pilot.onboard.params["CTL_FF_ACC"] == 0

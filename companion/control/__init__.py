@@ -36,7 +36,13 @@ def make_controller(name: str, model, params: dict | None = None):
     return controller_class(name)(model, params)
 
 
-def vehicle_param_specs(controller: str) -> list:
-    """Every parameter a vehicle flying `controller` accepts: the controller's and the estimator's."""
+def vehicle_param_specs(controller: str, flight_logic: bool = True) -> list:
+    """Every parameter a vehicle flying `controller` accepts: the controller's and the estimator's,
+    and (flight_logic) the mode manager's and its modes' (companion/vehicle.py vehicle_params)."""
     from companion.estimator import ESTIMATOR_PARAMS
-    return [*controller_class(controller).PARAMS, *ESTIMATOR_PARAMS]
+    specs = [*controller_class(controller).PARAMS, *ESTIMATOR_PARAMS]
+    if flight_logic:
+        from companion.vehicle import vehicle_params
+        taken = {p.name for p in specs}
+        specs += [p for p in vehicle_params() if p.name not in taken]
+    return specs

@@ -71,3 +71,4 @@ def check_origin(origin, option: str = "--origin") -> tuple[float, float, float]
         raise argparse.ArgumentTypeError(f"{option} {lat:g} {lon:g} {alt:g}: expected latitude -90..90, "
                                          f"longitude -180..180 and altitude -1000..10000 m")
     return (lat, lon, alt)
+

@@ -160,3 +160,4 @@ def test_the_documented_example_scenario_loads_and_flies(tmp_path):
     result = run_scenario(scenario, duration=3.0)
     assert not result.metrics["vehicle1"]["crashed"]
     assert result.logs["vehicle1"]["p_z"][-1] > 0.5  # took off
+

@@ -257,14 +257,14 @@ def test_parameters_are_checked():
 
 # ------------------------------------------------------------------ closed loop
 
-def toss(tilt_deg, z0=8.0, vz0=3.0, seconds=8.0, airframe="ardrone2"):
-    """Release at z0 rising at vz0, motors stopped, on the built-in physics; the law flies it on the
-    true state (the estimate's stand-in) and the true specific force.  Returns the law, the body
-    and the lowest height reached."""
+def toss(tilt_deg, z0=8.0, vz0=3.0, seconds=8.0, airframe="ardrone2", **params):
+    """Release at z0 rising at vz0, motors stopped, on the built-in physics; the law (with `params`)
+    flies it on the true state (the estimate's stand-in) and the true specific force.  Returns the
+    law, the body and the lowest height reached (docs/control/throw_baseline.md's table)."""
     af = load_airframe(airframe)
     m = model(airframe)
     body = Quadrotor(af, RigidState((0.0, 0.0, z0), (0.0, 0.0, vz0), tilted(tilt_deg), (0.0, 0.0, 0.0)))
-    law, mixer = ThrowBaseline(m), Mixer(m)
+    law, mixer = ThrowBaseline(m, params), Mixer(m)
     law.start(0.0)
     lowest, sub = z0, 4
     for i in range(round(seconds / DT)):

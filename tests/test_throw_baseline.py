@@ -111,7 +111,8 @@ def test_speed_over_5_m_s_counts_without_free_fall():
     assert Stage.WAIT_THROTTLE_UNLIMITED not in slow
 
 
-@pytest.mark.parametrize("q", [LEVEL, tilted(180.0), tilted(90.0, (0.0, 1.0, 0.0))], ids=["level", "inverted", "on_edge"])
+@pytest.mark.parametrize("q", [LEVEL, tilted(180.0), tilted(90.0, (0.0, 1.0, 0.0))],
+                         ids=["level", "inverted", "on_edge"])
 def test_free_fall_is_the_upward_earth_frame_specific_force_not_its_magnitude(q):
     """0.3 g of upward specific force (earth frame) is not free fall in any attitude; 0.3 g sideways,
     as small in magnitude, is."""
@@ -252,6 +253,16 @@ def test_parameters_are_checked():
     with pytest.raises(ParamError, match="SM_RAMP"):
         ThrowBaseline(model("ardrone2"), {"SM_RAMP": -1.0})
     ThrowBaseline(model("ardrone2"), {"NAV_RTL_ALT": 5.0})  # a mode's whole parameter view is fine
+    law = baseline()
+    law.set("TB_UPRT_THR", 0.8)
+    law.set("SM_RAMP", 0.5)
+    to_uprighting(law, tilted(90.0))
+    side = VehicleState((0.0, 0.0, 10.0), (0.0, 0.0, 0.0), tilted(90.0), (0.0, 0.0, 0.0))
+    step = law.update(10.0, DT, FREE, side, 10.0)
+    assert step.thrust == pytest.approx(0.8 * 4 * model("ardrone2").max_rotor_thrust)
+    assert abs(step.torque[0]) == pytest.approx(0.5 * 2 / math.pi * math.atan(3.5 * math.pi / 2), rel=1e-6)
+    with pytest.raises(ParamError, match="TB_UPRT_THR"):
+        law.set("TB_UPRT_THR", 1.5)
     assert all(p.name.startswith("TB_") and p.doc for p in PARAMS)
 
 

@@ -204,9 +204,17 @@ class ThrowBaseline:
         self.idle_ratio = min(1.0, p["TB_SPIN_ARM"] / spin_min) if spin_min > 0.0 else 1.0
         # Thrust of every rotor at MOT_SPIN_MIN output through the model's ESC curve.
         k = self.model.thrust_model_factor
-        self.idle_thrust = len(self.model.rotors) * self.model.max_rotor_thrust * ((1.0 - k) * spin_min
-                                                                                   + k * spin_min * spin_min)
+        self.idle_thrust = self.max_thrust * ((1.0 - k) * spin_min + k * spin_min * spin_min)
         self.a_xy_max = min(p["TB_AXY_MAX"], G * tan(radians(p["TB_LEAN_MAX"])))
+
+    def set(self, name: str, value) -> None:
+        """Change one parameter (a TB_* or one of the attitude law's); ParamError if bad."""
+        if name in _ATTITUDE:
+            self.attitude.params.set(name, value)
+            self.attitude.reload()
+        else:
+            self.params.set(name, value)
+            self.reload()
 
     def _reset(self) -> None:
         self._yaw = 0.0  # the held yaw target, rad

@@ -11,7 +11,7 @@ from companion.control.common import G
 from companion.control.throw_baseline import PARAMS, Stage, ThrowBaseline
 from companion.control.throw_step import gated_commands
 from companion.mixer import Mixer
-from companion.params import ParamError
+from companion.params import ParamError, ParamSet
 from companion.quat import conj, from_axis_angle, mul, rotation_vector
 from conftest import model
 from sitl.airframe import load_airframe
@@ -250,25 +250,40 @@ def test_parameters_are_checked():
         ThrowBaseline(model("ardrone2"), {"TB_TYPE": 2})
     with pytest.raises(ParamError, match="TB_TYPO"):
         ThrowBaseline(model("ardrone2"), {"TB_TYPO": 1})
-    with pytest.raises(ParamError, match="SM_RAMP"):
-        ThrowBaseline(model("ardrone2"), {"SM_RAMP": -1.0})
+    with pytest.raises(ParamError, match="SM_RAMP"):  # the toss law's A_r, checked as the sliding mode's
+        ThrowBaseline(model("ardrone2"), {"TH_RAMP": -1.0})
     ThrowBaseline(model("ardrone2"), {"NAV_RTL_ALT": 5.0})  # a mode's whole parameter view is fine
-    law = baseline()
-    law.set("TB_UPRT_THR", 0.8)
-    law.set("SM_RAMP", 0.5)
+    ThrowBaseline(model("ardrone2"), ParamSet(PARAMS, {"TB_TYPE": 1}))  # a ParamSet too
+    with pytest.raises(ParamError, match="TB_UPRT_THR"):
+        baseline().set("TB_UPRT_THR", 1.5)
+
+
+def roll_torque_at_90_deg(law):
     to_uprighting(law, tilted(90.0))
     side = VehicleState((0.0, 0.0, 10.0), (0.0, 0.0, 0.0), tilted(90.0), (0.0, 0.0, 0.0))
-    step = law.update(10.0, DT, FREE, side, 10.0)
+    return law.update(10.0, DT, FREE, side, 10.0)
+
+
+def test_the_attitude_law_is_the_toss_laws_sliding_mode_with_its_gains():
+    """At rest 90 deg off level, (3.112) gives -A_r Gamma(K_p theta): A_r the toss law's TH_RAMP
+    (0.5 N m unless given), K_p its TH_KP_X (3.5, Table 4.4)."""
+    def expected(a_r, k_p):
+        return -a_r * 2.0 / math.pi * math.atan(k_p * math.pi / 2.0)
+    assert roll_torque_at_90_deg(baseline()).torque[0] == pytest.approx(expected(0.5, 3.5), rel=1e-9)
+    tuned = baseline(TH_RAMP=0.8, TH_KP_X=2.0, SM_RAMP=0.1)  # SM_*: the vehicle's hover controller, not this
+    assert roll_torque_at_90_deg(tuned).torque[0] == pytest.approx(expected(0.8, 2.0), rel=1e-9)
+    law = baseline()
+    law.set("TB_UPRT_THR", 0.8)
+    law.set("TH_RAMP", 0.3)
+    step = roll_torque_at_90_deg(law)
     assert step.thrust == pytest.approx(0.8 * 4 * model("ardrone2").max_rotor_thrust)
-    assert abs(step.torque[0]) == pytest.approx(0.5 * 2 / math.pi * math.atan(3.5 * math.pi / 2), rel=1e-6)
-    with pytest.raises(ParamError, match="TB_UPRT_THR"):
-        law.set("TB_UPRT_THR", 1.5)
+    assert step.torque[0] == pytest.approx(expected(0.3, 3.5), rel=1e-9)
     assert all(p.name.startswith("TB_") and p.doc for p in PARAMS)
 
 
 # ------------------------------------------------------------------ closed loop
 
-def toss(tilt_deg, z0=8.0, vz0=3.0, seconds=8.0, airframe="ardrone2", **params):
+def toss(tilt_deg, z0=8.0, vz0=3.0, seconds=10.0, airframe="ardrone2", **params):
     """Release at z0 rising at vz0, motors stopped, on the built-in physics; the law (with `params`)
     flies it on the true state (the estimate's stand-in) and the true specific force.  Returns the
     law, the body and the lowest height reached (docs/control/throw_baseline.md's table)."""

@@ -44,11 +44,13 @@ What it follows (ArduPilot, ArduCopter/mode_throw.cpp, class ModeThrow, as of 20
 Here (thesis frame, z up).  Every number above is a TB_* parameter with ArduCopter's default.
   - Velocity and position come from the `state` estimate (the `ins` estimator, the way ArduCopter
     needs its EKF); the EKF-health test is the mode's (it runs this law only on a valid estimate).
-  - Attitude: the stack's spherical sliding mode (3.112) (companion/control/sliding_mode.py, its
-    SM_* gains) at ArduCopter's level reference, in place of ArduCopter's attitude controller.
-    The same attitude law the thesis method uses ((4.49) is (3.112)), so a comparison on the same
-    throws measures ArduCopter's detection, staging and 50 % uprighting throttle, not a different
-    attitude law; its torque is bounded (Gamma), so a 180 deg error gives a sane command.
+  - Attitude: the stack's spherical sliding mode (3.112) (companion/control/sliding_mode.py) at
+    ArduCopter's level reference, in place of ArduCopter's attitude controller, with the thesis
+    toss law's gains (TH_KP_*, TH_KD1_*, TH_KD2_*, TH_RAMP, TH_SCALE of companion/control/toss.py,
+    read from the parameters given; absent: Table 4.4's with TH_RAMP's A_r = 0.5 N m).  It is the
+    attitude law the thesis method uses ((4.49) is (3.112)), so a comparison on the same throws
+    measures ArduCopter's detection, staging and 50 % uprighting throttle, not another attitude
+    law; its torque is bounded (Gamma), so a 180 deg error gives a sane command.
   - Height: a PD cascade like pos_control's P stages, velocity demand TB_POSZ_P e_z clipped to
     TB_VZ_MAX, acceleration TB_VELZ_P (v_d - v_z) clipped to TB_AZ_MAX, thrust from the model
     (no acceleration PID), with ArduCopter's angle boost and inverted cut (1/max(0.1, cos tilt),
@@ -62,7 +64,7 @@ Here (thesis frame, z up).  Every number above is a TB_* parameter with ArduCopt
   - TB_UPRT_RATE (addition, 0 = off as in ArduCopter): also require |Omega| below it to leave
     Uprighting.
 
-    law = ThrowBaseline(model, params)        # params: TB_* and optionally SM_* (attitude law)
+    law = ThrowBaseline(model, params)        # params: TB_* (and the toss law's TH_* attitude gains)
     law.start(t)                              # armed in THROW
     step = law.update(t, dt, accel, state, z_usr, q_usr)   # every attitude tick -> ThrowStep
 """
@@ -74,13 +76,13 @@ from math import acos, cos, degrees, radians, sqrt, tan
 
 from companion.control.base import Quat, Reference, VehicleModel, VehicleState
 from companion.control.common import G
-from companion.control.sliding_mode import PARAMS as ATTITUDE_PARAMS, SlidingMode
+from companion.control.sliding_mode import SlidingMode
 from companion.control.throw_step import ThrowStep
 from companion.params import Param, ParamSet
 from companion.quat import heading
 from companion.reference import desired_attitude, thrust_alignment, yaw_quaternion
 
-__all__ = ["ThrowBaseline", "Stage", "PARAMS", "ATTITUDE_PARAMS", "TELEMETRY_STAGE"]
+__all__ = ["ThrowBaseline", "Stage", "PARAMS", "TOSS_ATTITUDE", "TELEMETRY_STAGE"]
 
 
 class Stage(IntEnum):
@@ -162,7 +164,14 @@ PARAMS = [
 ]
 
 _OWN = frozenset(p.name for p in PARAMS)
-_ATTITUDE = frozenset(p.name for p in ATTITUDE_PARAMS)
+
+# The attitude gains: the thesis toss law's names (companion/control/toss.py) -> the sliding
+# mode's, so that both laws turn the body with the same law and the same gains.
+TOSS_ATTITUDE = {**{f"TH_{g}_{a}": f"SM_{g}_{a}" for g in ("KP", "KD1", "KD2") for a in "XYZ"},
+                 "TH_RAMP": "SM_RAMP", "TH_SCALE": "CTL_SCALE"}
+# Without them: the sliding mode's own defaults are Table 4.4's, but for A_r, whose hover value
+# (SM_RAMP 0.25 N m) is too slow to turn a thrown body over; TH_RAMP's 0.5 N m.
+TOSS_ATTITUDE_DEFAULTS = {"SM_RAMP": 0.5}
 
 
 def _clip(x: float, limit: float) -> float:
@@ -181,13 +190,14 @@ class ThrowBaseline:
     PARAMS = PARAMS
 
     def __init__(self, model: VehicleModel, params: dict | None = None):
-        """params: TB_* values and the attitude law's SM_* / CTL_* / Q_* values, checked (an
-        unknown TB_* name is an error); other names are ignored, so a mode may pass its whole
-        parameter view."""
-        params = dict(params or {})
+        """params (a dict or a ParamSet): TB_* values and the attitude gains under the toss law's
+        names (TOSS_ATTITUDE), checked (an unknown TB_* name is an error); other names are ignored,
+        so a mode may pass its whole parameter view."""
+        params = params.values if isinstance(params, ParamSet) else dict(params or {})
         self.model = model
         self.params = ParamSet(PARAMS, {k: v for k, v in params.items() if k in _OWN or k.startswith("TB_")})
-        self.attitude = SlidingMode(model, {k: v for k, v in params.items() if k in _ATTITUDE})
+        gains = {**TOSS_ATTITUDE_DEFAULTS, **{TOSS_ATTITUDE[k]: v for k, v in params.items() if k in TOSS_ATTITUDE}}
+        self.attitude = SlidingMode(model, gains)
         self.max_thrust = model.max_rotor_thrust * len(model.rotors)
         self.reload()
         self.stage = Stage.DISARMED
@@ -208,9 +218,9 @@ class ThrowBaseline:
         self.a_xy_max = min(p["TB_AXY_MAX"], G * tan(radians(p["TB_LEAN_MAX"])))
 
     def set(self, name: str, value) -> None:
-        """Change one parameter (a TB_* or one of the attitude law's); ParamError if bad."""
-        if name in _ATTITUDE:
-            self.attitude.params.set(name, value)
+        """Change one parameter (a TB_* or an attitude gain of TOSS_ATTITUDE); ParamError if bad."""
+        if name in TOSS_ATTITUDE:
+            self.attitude.params.set(TOSS_ATTITUDE[name], value)
             self.attitude.reload()
         else:
             self.params.set(name, value)

@@ -314,3 +314,12 @@ def test_a_thrown_ardrone_recovers_and_holds_its_height(tilt_deg):
     assert s.p[2] == pytest.approx(8.0, abs=0.05)
     assert math.hypot(*s.v) < 0.05 and math.hypot(*s.w) < 0.05
     assert 1.0 - 2.0 * (s.q[1] ** 2 + s.q[2] ** 2) > math.cos(math.radians(2.0))
+
+
+def test_thrown_upside_down_it_recovers_given_the_height():
+    """Upside down, the baseline turns over at 50 % throttle (pointing at the ground at first) and
+    only then brakes: from 30 m the AR.Drone 2 recovers some 17 m lower (docs/control/throw_baseline.md)."""
+    law, body, lowest = toss(180.0, z0=30.0, seconds=15.0)
+    assert law.stage == Stage.POS_HOLD and law._recovered
+    assert 30.0 - lowest > 12.0  # thrown upright: 2.6 m
+    assert body.state.p[2] == pytest.approx(30.0, abs=0.05)

@@ -8,7 +8,7 @@ What it follows (ArduPilot, ArduCopter/mode_throw.cpp, class ModeThrow, as of 20
          throw_detected() -> Throw_Uprighting when the motors' spool state is THROTTLE_UNLIMITED
          -> Throw_HgtStabilise when throw_attitude_good() -> Throw_PosHold when
          throw_height_good() -> THROW_NEXTMODE, tried once, when throw_position_good().
-  throw_detected()  needs a valid EKF attitude and (vertical) position; then
+  throw_detected()  needs a valid EKF attitude, horizontal and vertical position; then
          high_speed      = |v| > THROW_HIGH_SPEED (500 cm/s, config.h)
          changing_height = v_up > THROW_VERTICAL_SPEED (50 cm/s); < -50 cm/s for THROW_TYPE drop
          free_falling    = ahrs.get_accel_ef().z > -0.25 g: not a magnitude test but the

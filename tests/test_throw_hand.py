@@ -151,3 +151,18 @@ def test_a_mission_starts_with_throw_in_the_hand_and_resumes_after_the_handover(
     assert reached[:2] == [0, 1] and 2 in reached  # the DO item, the waypoint after the throw, the landing
     assert "handed_over" in v.modes["THROW"].timeline
     assert world.vehicles[0].body.state.p[2] < 0.2  # landed
+
+
+def test_the_baseline_flies_the_same_throw_through_th_method_1_and_loses_more_height():
+    """TH_METHOD 1: the ArduCopter-like baseline (companion/control/throw_baseline.py) in the same
+    mode, on the same upside-down throw: it recovers and hands over too, from lower down (it waits
+    for 2.5 m/s of lost climb before spooling up, then uprights at 50 % throttle)."""
+    throw = {"profile": "throw", "release_velocity": [0.5, 0.0, 5.5]}
+    lows = {}
+    for method in (0, 1):
+        log, events = fly(throw, position=(0.0, 0.0, 1.8), attitude_deg=(180.0, 0.0, 0.0), duration=9.0,
+                          params={"TH_METHOD": method})
+        released = next(t for t, e in events if e == "release")
+        assert first(log, HANDED_OVER) is not None, method
+        lows[method] = np.min(log["p_z"][log["t"] > released])
+    assert lows[0] > 1.5 and lows[1] < lows[0] - 0.5

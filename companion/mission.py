@@ -8,8 +8,8 @@
 Items: NAV_TAKEOFF, NAV_WAYPOINT (hold time, acceptance radius, heading), NAV_LOITER_UNLIM,
 NAV_LOITER_TIME, NAV_LAND, NAV_RETURN_TO_LAUNCH (the RTL mode's path), CONDITION_DELAY,
 DO_JUMP (repeat counts), DO_CHANGE_SPEED, DO_SET_MODE (another mode flies; a mode that hands back
-to MISSION, as THROW with TH_NEXT_MODE 2, resumes the mission at the next item). A position item flown from the ground takes off to
-MIS_TAKEOFF_ALT first. An item with autocontinue off pauses the mission (HOLD) once reached.
+to MISSION, as THROW with TH_NEXT_MODE 2, resumes the mission at the next item). A position item
+flown from the ground takes off to MIS_TAKEOFF_ALT first. An item with autocontinue off pauses the mission (HOLD) once reached.
 Events: MISSION_ITEM_REACHED on arrival, MISSION_CURRENT when the item changes. Pure: no I/O,
 no clock (the flight clock t is given).
 """

@@ -166,3 +166,13 @@ def test_the_baseline_flies_the_same_throw_through_th_method_1_and_loses_more_he
         assert first(log, HANDED_OVER) is not None, method
         lows[method] = np.min(log["p_z"][log["t"] > released])
     assert lows[0] > 1.5 and lows[1] < lows[0] - 0.5
+
+
+def test_with_th_next_mode_land_it_lands_after_the_recovery():
+    log, events = fly({"profile": "throw", "release_velocity": [0.5, 0.0, 5.5]}, position=(0.0, 0.0, 1.8),
+                      attitude_deg=(90.0, 0.0, 0.0), duration=14.0, params={"TH_NEXT_MODE": 1})
+    handed = first(log, HANDED_OVER)
+    touchdowns = [t for t, e in events if e == "touchdown"]
+    assert handed is not None and touchdowns and touchdowns[0] > handed  # landed by LAND, not fallen
+    end = log["t"] > touchdowns[0] + 2.0
+    assert not motors_ran({k: v[end] for k, v in log.items()})  # and disarmed

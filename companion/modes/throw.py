@@ -109,7 +109,8 @@ class Throw(Mode):
         ctx = self.ctx
         if ctx.in_air:
             return ctx.deny("Throw denied: flying (arm it on the ground or in the hand)")
-        method = int(ctx.params["TH_METHOD"])
+        method = self.method = int(ctx.params["TH_METHOD"])
+        self.own_gate = method == 1 or bool(ctx.params["TH_START_LIT"])  # the law's gate, not the detector's
         if method == 1:
             cls = _baseline()
             if cls is None:
@@ -192,7 +193,7 @@ class Throw(Mode):
         else:
             q_usr = None
         step = self.law.update(t, dt, accel, state, self._z_usr(state), q_usr)
-        if ctx.params["TH_METHOD"] == 1 or ctx.params["TH_START_LIT"]:
+        if self.own_gate:
             gate = step.gate
         else:
             gate = 1.0 if permitted else 0.0

@@ -73,8 +73,8 @@ MODE_PARAMS = [
     Param("TH_NEXT_MODE", 0, "", "throw: the mode after recovery: 0 hold, 1 land, 2 mission, 3 guided (hold "
           "when it refuses)", min=0, max=len(NEXT_MODES) - 1, integer=True),
     Param("TH_WAIT_TOUT", 30.0, "s", "throw: disarm when not thrown this long after THROW began", min=1.0),
-    Param("TH_SETTLE", 1.0, "s", "throw: after recovery, how long it must stay upright, slow and level before "
-          "the handover", min=0.0),
+    Param("TH_SETTLE", 1.0, "s", "throw: after recovery, how long it must stay upright (tilt below TH_ALPHA_TH) "
+          "and slow (vertical speed below 0.5 m/s) before the handover", min=0.0),
     Param("TH_ALT", -1.0, "m", "throw: altitude held after the throw, above home; < 0: the highest point of "
           "the throw (its apex; the release point for a throw downward): a vehicle that falls back through its "
           "release height at the throw's speed cannot stop above it", min=-1.0),
@@ -170,14 +170,15 @@ class Throw(Mode):
     def _hand_over(self, t: float):
         ctx = self.ctx
         name = NEXT_MODES[int(ctx.params["TH_NEXT_MODE"])]
-        self._reach(HANDED_OVER, t, f"handing over to {name}")
+        self.stage = HANDED_OVER  # before the switch: exit() keeps the stages of a handover
         result = ctx.switch(name)
         if not result.ok and name != "HOLD":
-            result = ctx.switch("HOLD")
+            name, result = "HOLD", ctx.switch("HOLD")
         if not result.ok:  # nothing takes it: keep holding here
             self.stage = RECOVERED
             self.settled_since = None
             return ctx.track(t, self.hold_point)
+        self._reach(HANDED_OVER, t, f"handed over to {name}")
         return None  # the new mode answers this tick
 
     # -- the attitude loop

@@ -178,6 +178,22 @@ def test_the_thrust_floor_while_upside_down_lets_the_attitude_term_engage():
     assert step.values["ga"] > 0.95 and abs(step.torque[0]) > 0.1  # turning over, not just damping
 
 
+def test_the_attitude_term_engages_while_the_rotors_spin_up_and_the_printed_gate_waits():
+    """A quarter g of rotor thrust felt, upside down: TH_ALPHA_AT (2 m/s^2) already turns the body over,
+    the printed gate (alpha_a = g/2, TH_ALPHA_AT < 0) only damps the rate; the stages' gamma_a is alpha_a's."""
+    flipped = VehicleState((0.0, 0.0, 2.0), (0.0, 0.0, 0.0), from_euler_zyx(math.pi - 0.3, 0.0, 0.0))
+    spinning_up = (0.0, 0.0, 0.25 * G)
+    steps = {}
+    for alpha_at in (2.0, -1.0):
+        law = ThesisToss(model("ardrone2"), {"TH_ALPHA_AT": alpha_at, "TH_LAG": 0.0})
+        law.start(0.0)
+        steps[alpha_at] = law.update(0.004, DT, spinning_up, flipped, 2.0)
+    addition, printed = steps[2.0], steps[-1.0]
+    assert addition.values["gat"] > 0.9 and abs(addition.torque[0]) > 0.3  # turning over at (nearly) A_r
+    assert printed.values["gat"] < 0.01 and abs(printed.torque[0]) < 0.01  # at rest, only damping: ~0
+    assert addition.values["ga"] == printed.values["ga"] < 0.01  # the stages still see a free fall
+
+
 def test_gains_scale_with_the_airframe():
     small, ar = ThesisToss(model("crazyflie"), {}), ThesisToss(model("ardrone2"), {})
     j_ratio = small.model.inertia[0] / ar.model.inertia[0]

@@ -20,6 +20,7 @@ The equations, in the order update() evaluates them:
     gamma_R  = tanh(beta_R int_tz0 gamma_th gamma_w dt)                              (4.52) [P]
     q_d = q_r (x) q_xr (x) q_j (x) q_xj = q_r^(1 - gamma_R) (x) q_j^gamma_R          (4.42)-(4.44)
     tau = -K_d1 Omega - A_r Gamma(gamma_a K_p 2 ln(q_d* (x) q) + K_d2 Omega) + Omega x J Omega   (4.49)
+          (additions: q taken TH_LAG ahead, gamma_a at TH_ALPHA_AT; below)
     z_d = z_0 - v_zr (t - t_z0) down to z_usr, z_0 = max(z(t_z0), z_min, z_usr)      (4.58)-(4.60)
     F_th = (-k_pz (z - z_d) - k_dz z' + m g) / cos(theta_xy) if cos > 0, else F_min   (4.62)-(4.63)
 and the rotor-speed gate of (4.56) is gamma_mu (step.gate).
@@ -50,6 +51,11 @@ k_pz, k_dz ([P], docs/thesis.md S7): read in SI (N/m, N s/m) Table 4.4's 0.6 and
 0.42 kg AR.Drone 2 an altitude loop of 1.2 rad/s at damping 0.25, which brakes a 3 m/s fall over 1.6 m;
 read in units of the full thrust (the AR.Drone's thrust command is a fraction of its maximum), 3.72 N/m
 and 1.55 N s/m, the loop has 3 rad/s at damping 0.6.  The defaults take the second reading.
+
+TH_ALPHA_AT (addition, < 0: the printed law): the gamma_a that weights the attitude term of (4.49) takes
+this threshold (2 m/s^2) instead of alpha_a = g/2, so the rotors turn the body while they spin up rather
+than from half a g of thrust on; gamma_a of the stages and of t_z0 keeps alpha_a.  TH_LAG (addition, 0:
+the printed law): the attitude error is taken at the attitude TH_LAG ahead (_ahead below).
 
 F_min (not given): while upside down the accelerometer reads |a| ~ F_min / m, and the attitude term
 of (4.49) is weighted by gamma_a; with F_min / m below alpha_a = g/2 the law would only damp the rate
@@ -85,6 +91,9 @@ PARAMS = [
     Param("TH_ALPHA_A", G / 2, "m/s^2", "toss: free-fall threshold alpha_a of gamma_a (4.47)", min=0.0,
           thesis="Table 4.4 (g/2)"),
     Param("TH_BETA_A", 10.0, "s^2/m", "toss: steepness beta_a of gamma_a (4.47)", min=0.0, thesis="Table 4.4"),
+    Param("TH_ALPHA_AT", 2.0, "m/s^2", "toss: threshold of the gamma_a that weights the attitude term of (4.49) "
+          "(addition; < 0: TH_ALPHA_A, the printed law). Below g/2 the rotors turn the body while they spin up "
+          "and at a low F_min; the stage and t_z0 gamma_a keep TH_ALPHA_A", min=-1.0),
     Param("TH_ALPHA_TH", pi / 4, "rad", "toss: recovered-attitude threshold alpha_theta of gamma_theta (4.50)",
           min=0.0, thesis="Table 4.4 (pi/4)"),
     Param("TH_BETA_TH", 10.0, "1/rad", "toss: steepness beta_theta of gamma_theta (4.50)", min=0.0,
@@ -108,11 +117,12 @@ PARAMS = [
           "J/J_ardrone2 with TH_SCALE; 1 = the printed law). The rate it turns at is about A_r/K_d1: 0.5 gives "
           "7.7 rad/s on the AR.Drone 2, where 0.25 (SM_RAMP's hover choice) turns an upside-down body too "
           "slowly to catch a throw", min=0.0),
-    Param("TH_LAG", 0.12, "s", "toss: lag compensation for spinning throws (addition): the attitude error of "
+    Param("TH_LAG", 0.2, "s", "toss: lag compensation for spinning throws (addition): the attitude error of "
           "(4.49) is taken at the attitude this far ahead (turned by the measured rate), so that the tilt "
-          "torque of a body spinning about yaw is not applied late; 0: the printed law. Chosen on a 3 rev/s "
-          "spin of the AR.Drone 2: 0.04 s (its motor time constant) leaves the tilt growing, 0.12 s brings "
-          "it down", min=0.0, max=0.5),
+          "torque of a body spinning about yaw is not applied late, and the turn is braked before it overshoots; "
+          "0: the printed law. On a 3 rev/s spin of the AR.Drone 2 0.04 s (its motor time constant) leaves the "
+          "tilt growing, 0.12 s brings it down; on 200 default throws (docs/TOSS.md) 0.2 s recovers the most "
+          "(0.12: 91 %, 0.16-0.3 fewer)", min=0.0, max=0.5),
     Param("TH_KPZ", round(0.6 * ARDRONE2_FULL_THRUST, 4), "N/m", "toss: altitude gain k_pz of (4.63) on the "
           "AR.Drone 2 (times m/0.42 kg with TH_SCALE): Table 4.4's 0.6 in units of the full thrust (6.2 N)",
           min=0.0, thesis="Table 4.4 (0.6 full thrust/m)"),
@@ -120,8 +130,8 @@ PARAMS = [
           "the AR.Drone 2 (times m/0.42 kg with TH_SCALE): Table 4.4's 0.25 in units of the full thrust",
           min=0.0, thesis="Table 4.4 (0.25 full thrust s/m)"),
     Param("TH_FMIN", round(0.6 * ARDRONE2_MASS * G, 4), "N", "toss: thrust floor F_min of (4.63) while the body "
-          "points down, on the AR.Drone 2 (times m/0.42 kg with TH_SCALE); F_min/m must exceed TH_ALPHA_A for "
-          "(4.49) to turn the body over", min=0.0),
+          "points down, on the AR.Drone 2 (times m/0.42 kg with TH_SCALE); F_min/m must exceed TH_ALPHA_AT "
+          "(TH_ALPHA_A for the printed gate) for (4.49) to turn the body over", min=0.0),
     Param("TH_VZR", 0.5, "m/s", "toss: descent speed v_zr of the altitude ramp (4.58)", min=0.01),
     Param("TH_ZMIN", 0.5, "m", "toss: least starting altitude z_min of the ramp (4.60), above the ground "
           "(home)", min=0.0),
@@ -276,10 +286,12 @@ class ThesisToss:
             self.gr_integral += g_th * g_w * dt
         g_r = tanh(p["TH_BETA_R"] * self.gr_integral)  # (4.52)
         q_d = blend(q_r, q_j, g_r)  # (4.42)-(4.44)
-        torque = self._torque(q_d, self._ahead(q, w), w, g_a)  # (4.49)
+        alpha_at = p["TH_ALPHA_AT"]
+        g_at = g_a if alpha_at < 0.0 else free_fall_gate(a, alpha_at, p["TH_BETA_A"])  # addition: TH_ALPHA_AT
+        torque = self._torque(q_d, self._ahead(q, w), w, g_at)  # (4.49)
         z_d = self._altitude_reference(t, z_usr)  # (4.58)
         thrust, cos_tilt = self._thrust(q, state.p[2], state.v[2], z_d)  # (4.62)-(4.63)
-        values = {"gmu": g_mu, "ga": g_a, "gth": g_th, "gw": g_w, "gr": g_r, "tilt": tilt, "z_d": z_d,
+        values = {"gmu": g_mu, "ga": g_a, "gat": g_at, "gth": g_th, "gw": g_w, "gr": g_r, "tilt": tilt, "z_d": z_d,
                   "cos": cos_tilt, "launched": float(self.launched_at is not None),
                   "t_z0": self.t_z0 if self.t_z0 is not None else -1.0}
         upright = cos_tilt > 0.0 and tilt < p["TH_ALPHA_TH"]

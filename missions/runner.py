@@ -62,7 +62,8 @@ def vehicle_model(airframe: Airframe) -> VehicleModel:
         mass=airframe.mass, inertia=airframe.inertia,
         rotors=tuple(RotorSpec(r.position, r.spin) for r in airframe.rotors),
         k_thrust=airframe.k_thrust, k_torque=airframe.k_torque,
-        max_rotor_thrust=airframe.max_rotor_thrust, thrust_model_factor=airframe.thrust_model_factor)
+        max_rotor_thrust=airframe.max_rotor_thrust, thrust_model_factor=airframe.thrust_model_factor,
+        motor_time_constant=airframe.motor_time_constant)
 
 
 def make_trajectory(spec: dict, mass: float = 1.0):

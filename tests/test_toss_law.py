@@ -201,6 +201,10 @@ def test_gains_scale_with_the_airframe():
     assert small.kpz == pytest.approx(ar.kpz * small.model.mass / ar.model.mass)
     assert small.kp == ar.kp  # inside Gamma: not scaled
     assert ar.kd1 == (0.065,) * 3 and ar.kpz == pytest.approx(0.6 * 6.2)  # Table 4.4 on the AR.Drone 2 itself
+    # the addition TH_LAG by the motor time constant: the x500's rotors answer in 0.019 s, the AR.Drone's in 0.04
+    x500 = ThesisToss(model("px4_x500"), {})
+    assert ar.lag == 0.2 and x500.lag == pytest.approx(0.2 * 0.01875 / 0.04)
+    assert ThesisToss(model("px4_x500"), {"TH_SCALE": 0}).lag == 0.2
 
 
 def test_every_parameter_has_a_unit_or_is_a_switch_and_table_4_4_is_cited():

@@ -74,4 +74,5 @@ class VehicleModel:
     k_torque: float
     max_rotor_thrust: float
     thrust_model_factor: float = 0.0
+    motor_time_constant: float = 0.0  # s, first-order rotor-speed lag (0: not known)
     extra: dict = field(default_factory=dict)

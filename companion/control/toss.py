@@ -44,7 +44,9 @@ Launch, for the law: gamma_mu > 0.5 (the push of (4.55)), or released() (a drop,
 Airframes (TH_SCALE = 1, the CTL_SCALE rule of companion/control/sliding_mode.py): Table 4.4 was
 flown on the AR.Drone 2, so K_d1 and the amplitude A_r (the torque terms outside Gamma) scale by
 J_i / J_ardrone2,i, and the force terms k_pz, k_dz, F_min by m / m_ardrone2 (0.42 kg): every
-airframe sees the AR.Drone's Omega_dot and z'' for the same errors.  K_p, K_d2 (inside Gamma) and
+airframe sees the AR.Drone's Omega_dot and z'' for the same errors.  The addition TH_LAG scales by the
+motor time constant over the AR.Drone's 0.04 s (where the model knows it): on the x500 (0.019 s) 0.2 s
+unscaled loses throws that 0.1 s recovers.  K_p, K_d2 (inside Gamma) and
 the gate thresholds (accelerations, angles, rates) do not scale.
 
 k_pz, k_dz ([P], docs/thesis.md S7): read in SI (N/m, N s/m) Table 4.4's 0.6 and 0.25 would give the
@@ -76,6 +78,7 @@ from companion.reference import yaw_quaternion
 
 G = 9.81
 ARDRONE2_FULL_THRUST = 4 * 1.55  # N, all rotors of sitl/airframes/ardrone2.toml at full command
+ARDRONE2_MOTOR_LAG = 0.04  # s, motor_time_constant of sitl/airframes/ardrone2.toml
 
 __all__ = ["ThesisToss", "PushGate", "PARAMS", "free_fall_gate", "recovery_reference", "user_reference",
            "blend", "stabilised_gate", "G"]
@@ -122,7 +125,7 @@ PARAMS = [
           "torque of a body spinning about yaw is not applied late, and the turn is braked before it overshoots; "
           "0: the printed law. On a 3 rev/s spin of the AR.Drone 2 0.04 s (its motor time constant) leaves the "
           "tilt growing, 0.12 s brings it down; on 200 default throws (docs/TOSS.md) 0.2 s recovers the most "
-          "(0.12: 91 %, 0.16-0.3 fewer)", min=0.0, max=0.5),
+          "(0.12: 91 %, 0.16-0.3 fewer); times tau_m/0.04 s with TH_SCALE (tau_m the motor time constant)", min=0.0, max=0.5),
     Param("TH_KPZ", round(0.6 * ARDRONE2_FULL_THRUST, 4), "N/m", "toss: altitude gain k_pz of (4.63) on the "
           "AR.Drone 2 (times m/0.42 kg with TH_SCALE): Table 4.4's 0.6 in units of the full thrust (6.2 N)",
           min=0.0, thesis="Table 4.4 (0.6 full thrust/m)"),
@@ -149,6 +152,12 @@ PARAMS = [
           "launch [P] (docs/thesis.md S7 item 4)", **_SWITCH),
 ]
 NAMES = tuple(p.name for p in PARAMS)
+
+
+def lag_scale(model: VehicleModel, enabled: bool) -> float:
+    """TH_LAG's airframe factor: the motor time constant over the AR.Drone 2's (1 when off or not known)."""
+    tau = model.motor_time_constant
+    return tau / ARDRONE2_MOTOR_LAG if enabled and tau > 0.0 else 1.0
 
 
 def _norm(v) -> float:
@@ -245,7 +254,7 @@ class ThesisToss:
         self.kp, self.kd2 = p.vec("TH_KP"), p.vec("TH_KD2")
         self.kd1 = tuple(k * s for k, s in zip(p.vec("TH_KD1"), js))
         self.ramp = tuple(p["TH_RAMP"] * s for s in js)
-        self.lag = p["TH_LAG"]
+        self.lag = p["TH_LAG"] * lag_scale(self.model, bool(p["TH_SCALE"]))
         self.kpz, self.kdz, self.f_min = p["TH_KPZ"] * ms, p["TH_KDZ"] * ms, p["TH_FMIN"] * ms
         self.f_max = self.model.max_rotor_thrust * len(self.model.rotors)
         self.push = PushGate(p["TH_ALPHA_MU"], p["TH_BETA_MU"], p["TH_ZETA_MU"])

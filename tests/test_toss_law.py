@@ -12,7 +12,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 
 from companion.control.base import VehicleState  # noqa: E402
-from companion.control.toss import (G, PARAMS, ThesisToss, blend, recovery_reference, stabilised_gate,  # noqa: E402
+from companion.control.toss import (G, PARAMS, ThesisToss, authority_scale, blend, recovery_reference, stabilised_gate,  # noqa: E402
                                     user_reference)
 from companion.quat import conj, from_axis_angle, from_euler_zyx, mul, normalize, rotate  # noqa: E402
 from conftest import model  # noqa: E402
@@ -197,7 +197,8 @@ def test_the_attitude_term_engages_while_the_rotors_spin_up_and_the_printed_gate
 def test_gains_scale_with_the_airframe():
     small, ar = ThesisToss(model("crazyflie"), {}), ThesisToss(model("ardrone2"), {})
     j_ratio = small.model.inertia[0] / ar.model.inertia[0]
-    assert small.kd1[0] == pytest.approx(ar.kd1[0] * j_ratio) and small.ramp[0] == pytest.approx(ar.ramp[0] * j_ratio)
+    assert small.kd1[0] == pytest.approx(ar.kd1[0] * j_ratio)
+    assert small.ramp[0] == pytest.approx(ar.ramp[0] * j_ratio * authority_scale(small.model, True))
     assert small.kpz == pytest.approx(ar.kpz * small.model.mass / ar.model.mass)
     assert small.kp == ar.kp  # inside Gamma: not scaled
     assert ar.kd1 == (0.065,) * 3 and ar.kpz == pytest.approx(0.6 * 6.2)  # Table 4.4 on the AR.Drone 2 itself
@@ -205,6 +206,19 @@ def test_gains_scale_with_the_airframe():
     x500 = ThesisToss(model("px4_x500"), {})
     assert ar.lag == 0.2 and x500.lag == pytest.approx(0.2 * 0.01875 / 0.04)
     assert ThesisToss(model("px4_x500"), {"TH_SCALE": 0}).lag == 0.2
+
+
+def test_a_stronger_airframe_turns_faster_as_far_as_its_motors_answer():
+    """A_r's addition to the rule: times the tilt acceleration over the AR.Drone's, capped by (0.04 s/tau_m)^2."""
+    ar, x500, cf = (ThesisToss(model(a), {}) for a in ("ardrone2", "px4_x500", "crazyflie"))
+    j = x500.model.inertia[0] / ar.model.inertia[0]
+    assert ar.ramp[0] == 0.5  # the AR.Drone 2 itself: TH_RAMP
+    assert x500.ramp[0] == pytest.approx(0.5 * j * 124.5 / 60.3, rel=1e-3)  # ~2x the AR.Drone's tilt acceleration
+    j = cf.model.inertia[0] / ar.model.inertia[0]
+    assert cf.ramp[0] == pytest.approx(0.5 * j * (0.04 / 0.03) ** 2)  # 10x the AR.Drone's, but slower motors: capped
+    assert ThesisToss(model("thesis_quad"), {}).ramp[0] == pytest.approx(
+        0.5 * model("thesis_quad").inertia[0] / ar.model.inertia[0])  # weaker: never less than the J rule
+    assert ThesisToss(model("px4_x500"), {"TH_SCALE": 0}).ramp[0] == 0.5
 
 
 def test_every_parameter_has_a_unit_or_is_a_switch_and_table_4_4_is_cited():

@@ -46,7 +46,10 @@ flown on the AR.Drone 2, so K_d1 and the amplitude A_r (the torque terms outside
 J_i / J_ardrone2,i, and the force terms k_pz, k_dz, F_min by m / m_ardrone2 (0.42 kg): every
 airframe sees the AR.Drone's Omega_dot and z'' for the same errors.  The addition TH_LAG scales by the
 motor time constant over the AR.Drone's 0.04 s (where the model knows it): on the x500 (0.019 s) 0.2 s
-unscaled loses throws that 0.1 s recovers.  K_p, K_d2 (inside Gamma) and
+unscaled loses throws that 0.1 s recovers.  The addition to the rule for A_r (authority_scale): an
+airframe with more tilt acceleration than the AR.Drone's (rotor torque / J_xx) gets A_r times that ratio,
+capped at (0.04 s / tau_m)^2 and at least 1: the x500 (1.9x) and the Crazyflie (capped at 1.8x) turn a
+thrown body about as fast as their rotors allow instead of at the AR.Drone's 7.7 rad/s.  K_p, K_d2 (inside Gamma) and
 the gate thresholds (accelerations, angles, rates) do not scale.
 
 k_pz, k_dz ([P], docs/thesis.md S7): read in SI (N/m, N s/m) Table 4.4's 0.6 and 0.25 would give the
@@ -79,6 +82,7 @@ from companion.reference import yaw_quaternion
 G = 9.81
 ARDRONE2_FULL_THRUST = 4 * 1.55  # N, all rotors of sitl/airframes/ardrone2.toml at full command
 ARDRONE2_MOTOR_LAG = 0.04  # s, motor_time_constant of sitl/airframes/ardrone2.toml
+ARDRONE2_TILT_ACCEL = 1.55 * 2 * 0.1319 / 0.006779  # rad/s^2: pitch, two rotors 0.1319 m ahead at full thrust
 
 __all__ = ["ThesisToss", "PushGate", "PARAMS", "free_fall_gate", "recovery_reference", "user_reference",
            "blend", "stabilised_gate", "G"]
@@ -152,6 +156,26 @@ PARAMS = [
           "launch [P] (docs/thesis.md S7 item 4)", **_SWITCH),
 ]
 NAMES = tuple(p.name for p in PARAMS)
+
+
+def tilt_acceleration(model: VehicleModel) -> float:
+    """rad/s^2: the smaller of the largest roll and pitch torques the rotors make (every rotor on one side at
+    full thrust), over J_xx."""
+    f = model.max_rotor_thrust
+    roll = f * sum(r.position[1] for r in model.rotors if r.position[1] > 0.0)
+    pitch = f * sum(r.position[0] for r in model.rotors if r.position[0] > 0.0)
+    return min(roll, pitch) / model.inertia[0]
+
+
+def authority_scale(model: VehicleModel, enabled: bool) -> float:
+    """The addition to the CTL_SCALE rule for A_r: an airframe that can tilt faster than the AR.Drone 2
+    (tilt_acceleration) turns faster, as far as its motors answer faster: the factor is that ratio, at most
+    (tau_m,ardrone2 / tau_m)^2 (the attitude loop's bandwidth grows with its square root), at least 1."""
+    tau = model.motor_time_constant
+    if not enabled or tau <= 0.0:
+        return 1.0
+    ratio = tilt_acceleration(model) / ARDRONE2_TILT_ACCEL
+    return max(1.0, min(ratio, (ARDRONE2_MOTOR_LAG / tau) ** 2))
 
 
 def lag_scale(model: VehicleModel, enabled: bool) -> float:
@@ -253,7 +277,8 @@ class ThesisToss:
         js, ms = ardrone2_scale(self.model, bool(p["TH_SCALE"]))
         self.kp, self.kd2 = p.vec("TH_KP"), p.vec("TH_KD2")
         self.kd1 = tuple(k * s for k, s in zip(p.vec("TH_KD1"), js))
-        self.ramp = tuple(p["TH_RAMP"] * s for s in js)
+        boost = authority_scale(self.model, bool(p["TH_SCALE"]))
+        self.ramp = tuple(p["TH_RAMP"] * s * boost for s in js)
         self.lag = p["TH_LAG"] * lag_scale(self.model, bool(p["TH_SCALE"]))
         self.kpz, self.kdz, self.f_min = p["TH_KPZ"] * ms, p["TH_KDZ"] * ms, p["TH_FMIN"] * ms
         self.f_max = self.model.max_rotor_thrust * len(self.model.rotors)

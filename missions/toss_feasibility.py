@@ -45,6 +45,7 @@ import math
 import random
 from dataclasses import dataclass
 
+from companion.control.toss import max_tilt_torque  # tau_max, shared with the toss law
 from companion.quat import Quat, Vec3, cross, dot, norm3, rotate
 
 G = 9.81  # m/s^2, the simulator's g
@@ -85,14 +86,6 @@ class Feasibility:
     tilt_rate: float  # rad/s, |w_xy|
     height_upright: float  # m, centre of mass at t_upright
     lowest: float  # m, lowest point of the braked path
-
-
-def max_tilt_torque(airframe) -> float:
-    """tau_max (N m): the smaller of the largest roll and pitch torques the rotors can make."""
-    f_max = airframe.max_rotor_thrust
-    roll = f_max * sum(r.position[1] for r in airframe.rotors if r.position[1] > 0.0)  # tau_x = y f
-    pitch = f_max * sum(r.position[0] for r in airframe.rotors if r.position[0] > 0.0)  # |tau_y| = x f
-    return min(roll, pitch)
 
 
 def authority(airframe) -> Authority:

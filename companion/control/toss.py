@@ -158,13 +158,18 @@ PARAMS = [
 NAMES = tuple(p.name for p in PARAMS)
 
 
+def max_tilt_torque(vehicle) -> float:
+    """tau_max (N m): the smaller of the largest roll and pitch torques the rotors make (every rotor on one
+    side of the axis at full thrust, the others off).  vehicle: a VehicleModel or an sitl Airframe."""
+    f_max = vehicle.max_rotor_thrust
+    roll = f_max * sum(r.position[1] for r in vehicle.rotors if r.position[1] > 0.0)  # tau_x = y f
+    pitch = f_max * sum(r.position[0] for r in vehicle.rotors if r.position[0] > 0.0)  # |tau_y| = x f
+    return min(roll, pitch)
+
+
 def tilt_acceleration(model: VehicleModel) -> float:
-    """rad/s^2: the smaller of the largest roll and pitch torques the rotors make (every rotor on one side at
-    full thrust), over J_xx."""
-    f = model.max_rotor_thrust
-    roll = f * sum(r.position[1] for r in model.rotors if r.position[1] > 0.0)
-    pitch = f * sum(r.position[0] for r in model.rotors if r.position[0] > 0.0)
-    return min(roll, pitch) / model.inertia[0]
+    """rad/s^2: max_tilt_torque over J_xx."""
+    return max_tilt_torque(model) / model.inertia[0]
 
 
 def authority_scale(model: VehicleModel, enabled: bool) -> float:

@@ -9,7 +9,8 @@ missions.campaign.run_trial(campaign, spec) -> row, so every engine gives the sa
   workers = 1 runs the trials in this process.
 - dask: a Dask `distributed` cluster: the scheduler at `scheduler`, or a LocalCluster of
   `workers` single-threaded worker processes started here. The campaign is sent to every worker
-  once (scatter, broadcast); each trial is one task. Needs the `cluster` extra.
+  once (scatter, broadcast); a task runs a few trials (at most TRIALS_PER_TASK, about eight
+  tasks per worker). Needs the `cluster` extra.
 Another engine (Ray, a batch queue) is a class with the same three methods.
 """
 
@@ -24,6 +25,7 @@ from missions.campaign import Campaign, TrialSpec, run_trial
 from vocabulary.toml_schema import ConfigError
 
 ENGINES = ("local", "dask")
+TRIALS_PER_TASK = 8  # at most, per Dask task
 CLUSTER_EXTRA = "pip install 'quatstack[cluster]'"
 
 
@@ -116,15 +118,28 @@ class DaskEngine:
     def map(self, campaign: Campaign, specs: Sequence[TrialSpec]) -> Iterator[dict]:
         from distributed import as_completed
         shared = self.client.scatter(campaign, broadcast=True, hash=False)
-        futures = [self.client.submit(run_trial, shared, spec, pure=False, key=f"trial-{spec.index}-{spec.seed}")
-                   for spec in specs]
+        # a few trials per task: each task costs the scheduler and a worker's event loop time that a
+        # two-core machine takes from the trials; about 8 tasks per worker still balance the load
+        size = max(1, min(TRIALS_PER_TASK, len(specs) // (8 * self._worker_count())))
+        batches = [specs[i:i + size] for i in range(0, len(specs), size)]
+        futures = [self.client.submit(run_trials, shared, batch, pure=False,
+                                      key=f"trials-{batch[0].index}-{batch[0].seed}-{len(batch)}")
+                   for batch in batches]
         try:
             for future in as_completed(futures):
-                row = future.result()
+                rows = future.result()
                 future.release()
-                yield row
+                yield from rows
         finally:
             self.client.cancel(futures)
+
+    def _worker_count(self) -> int:
+        return max(1, len(self.client.scheduler_info().get("workers", {})))
+
+
+def run_trials(campaign: Campaign, specs: Sequence[TrialSpec]) -> list[dict]:
+    """One Dask task: a few trials, in order."""
+    return [run_trial(campaign, spec) for spec in specs]
 
 
 def make_engine(name: str, workers: int | None = None, scheduler: str | None = None):

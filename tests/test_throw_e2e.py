@@ -26,15 +26,12 @@ STAGES = ("Throw: launched", "Throw: recovering", "Throw: recovered", "Throw: ha
 
 
 def toss_scenario(tmp_path) -> Path:
-    """The built-in toss with a throw the method recovers at its release height (1.8 m, 5.5 m/s
-    up) and TH_NEXT_MODE 2: after the recovery the uploaded mission flies."""
+    """The built-in toss with TH_NEXT_MODE 2: after the recovery the uploaded mission flies."""
     text = (SCENARIO_DIR / "toss.toml").read_text()
-    text = text.replace("position = [0.0, 0.0, 1.5]", "position = [0.0, 0.0, 1.8]")
-    text = text.replace("release_velocity = [0.5, 0.0, 4.0]", "release_velocity = [0.5, 0.0, 5.5]")
     text = text.replace('estimator = "ins"', 'estimator = "ins"\n\n[vehicles.params]\nTH_NEXT_MODE = 2')
     path = tmp_path / "toss_mission.toml"
     path.write_text(text)
-    assert "5.5" in text and "TH_NEXT_MODE" in text
+    assert "TH_NEXT_MODE" in text
     return path
 
 

@@ -239,7 +239,7 @@ def test_a_thrown_vehicle_gets_toss_metrics_and_the_mode_telemetry_in_its_log():
     assert m["initial_tilt_deg"] == pytest.approx(math.degrees(math.acos(math.cos(math.radians(170))
                                                                          * math.cos(math.radians(20)))), abs=1.0)
     assert m["initial_rate_dps"] == pytest.approx(math.degrees(7.0), abs=2.0)
-    assert m["release_height"] == pytest.approx(1.5, abs=0.02)
+    assert m["release_height"] == pytest.approx(1.8, abs=0.02)
     assert isinstance(m["feasible"], bool) and math.isfinite(m["feasible_margin"])
     assert m["stage_launched"] is not None and m["stage_launched"] < m["stage_free_fall"]
     for column in ("tm_THR_STAGE", "tm_THR_GMU", "tm_THR_GA", "tm_THR_GR"):

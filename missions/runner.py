@@ -106,7 +106,7 @@ class Pilot:
     compute_time: float = 0.0
     ticks: int = 0
     start_mode: str | None = None  # the scenario's `mode`, until the first tick arms the vehicle in it
-    telemetry_names: tuple = ()  # the modes' TELEMETRY names, logged as tm_<name> columns
+    telemetry_names: tuple = ()  # the start mode's TELEMETRY names, logged as tm_<name> columns
 
 
 _ONBOARD_PARAMS = {p.name for p in onboard_params()}
@@ -140,16 +140,11 @@ def make_pilot(scenario: Scenario, spec: VehicleSpec, bridge: LocalBridge) -> Pi
         if refused is not None:
             raise ValueError(f"{spec.name}: mode {refused}")
         return Pilot(spec, onboard, vehicle, tick, bridge, start_mode=spec.mode,
-                     telemetry_names=telemetry_names(vehicle))
+                     telemetry_names=tuple(vehicle.modes[spec.mode].TELEMETRY))
     result = vehicle.fly_trajectory(make_trajectory(spec.trajectory, spec.airframe.mass))
     if not result.ok:
         raise ValueError(f"{spec.name}: {result.text}")
-    return Pilot(spec, onboard, vehicle, tick, bridge, telemetry_names=telemetry_names(vehicle))
-
-
-def telemetry_names(vehicle: Vehicle) -> tuple:
-    """Every name the vehicle's modes declare in TELEMETRY (THROW's THR_STAGE, ...), each once."""
-    return tuple(dict.fromkeys(name for mode in vehicle.modes.values() for name in mode.TELEMETRY))
+    return Pilot(spec, onboard, vehicle, tick, bridge)  # TRAJECTORY: no mode telemetry to log
 
 
 @dataclass
@@ -226,8 +221,7 @@ def is_thrown(spec) -> bool:
 
 def _throw_timeline(pilot: Pilot) -> dict | None:
     """The THROW mode's stage times (contract C), when the vehicle has that mode."""
-    mode = getattr(pilot.vehicle, "modes", {}).get("THROW")
-    timeline = getattr(mode, "timeline", None)
+    timeline = getattr(pilot.vehicle.modes.get("THROW"), "timeline", None)
     return dict(timeline) if timeline else None
 
 
@@ -271,10 +265,11 @@ def _control_tick(pilot: Pilot, clock) -> None:
 
 
 def _telemetry(pilot: Pilot) -> tuple:
-    """This tick's values of the modes' telemetry names (0 before a mode has any)."""
+    """This tick's values of the start mode's telemetry (0 before it has any; a mode that handed
+    over keeps its last values, THROW's stages)."""
     if not pilot.telemetry_names:
         return ()
-    values = pilot.vehicle.mode_telemetry()
+    values = pilot.vehicle.modes[pilot.spec.mode].telemetry()
     return tuple(float(values.get(name, 0.0)) for name in pilot.telemetry_names)
 
 

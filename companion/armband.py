@@ -19,7 +19,11 @@ rolling the wrist clockwise seen from the elbow is a positive roll (the vehicle 
 
 from __future__ import annotations
 
+import csv
+import json
+import math
 from dataclasses import dataclass
+from pathlib import Path
 
 POSE_REST, POSE_FIST, POSE_WAVE_IN, POSE_WAVE_OUT, POSE_SPREAD, POSE_DOUBLE_TAP, POSE_UNKNOWN = range(7)
 POSE_NAMES = ("rest", "fist", "wave in", "wave out", "spread fingers", "double tap", "unknown")
@@ -35,3 +39,199 @@ class ArmbandSample:
     accel: tuple | None = None
     emg: tuple = (0,) * EMG_CHANNELS
     pose: int = POSE_REST
+
+
+# ------------------------------------------------------------------ records (files and datagrams)
+# One record = one sample as a JSON object (docs/GESTURES.md "Data format"):
+#   {"t": 0.02, "q": [w, x, y, z], "gyro": [3], "accel": [3], "emg": [8 ints], "pose": 0}
+# t is required, then q or gyro + accel (or all three); emg defaults to zeros, pose to 0.
+RECORD_FIELDS = ("t", "q", "gyro", "accel", "emg", "pose")
+CSV_HEADER = ("t", "qw", "qx", "qy", "qz", "gx", "gy", "gz", "ax", "ay", "az",
+              *(f"emg{i}" for i in range(EMG_CHANNELS)), "pose")
+_CSV_GROUPS = (("q", CSV_HEADER[1:5]), ("gyro", CSV_HEADER[5:8]), ("accel", CSV_HEADER[8:11]))
+_DIGITS = 6  # decimals written for t, q, gyro and accel (us, 1e-6)
+Q_NORM_TOLERANCE = 0.1  # a record's q must have norm 1 +/- this; it is normalised
+
+
+def sample_to_record(s: ArmbandSample) -> dict:
+    """The JSON record of one sample (absent q / gyro / accel left out; values rounded to 1e-6)."""
+    record: dict = {"t": round(float(s.t), _DIGITS)}
+    for name in ("q", "gyro", "accel"):
+        value = getattr(s, name)
+        if value is not None:
+            record[name] = [round(float(c), _DIGITS) for c in value]
+    record["emg"] = [int(e) for e in s.emg]
+    record["pose"] = int(s.pose)
+    return record
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _vector(record: dict, name: str, n: int):
+    value = record.get(name)
+    if value is None:
+        return None
+    if not isinstance(value, (list, tuple)) or len(value) != n or not all(_is_number(c) for c in value):
+        raise ValueError(f"{name} must be {n} finite numbers, got {value!r}")
+    return tuple(float(c) for c in value)
+
+
+def sample_from_record(record) -> ArmbandSample:
+    """The sample of one JSON record; ValueError with a one-line reason for bad input."""
+    if not isinstance(record, dict):
+        raise ValueError(f"a record is a JSON object, got {type(record).__name__}")
+    unknown = sorted(set(record) - set(RECORD_FIELDS))
+    if unknown:
+        raise ValueError(f"unknown field {unknown[0]!r} (fields: {', '.join(RECORD_FIELDS)})")
+    if "t" not in record or record["t"] is None:
+        raise ValueError("missing t (the sample time, s)")
+    if not _is_number(record["t"]):
+        raise ValueError(f"t must be a finite number, got {record['t']!r}")
+    q = _vector(record, "q", 4)
+    if q is not None:
+        n = math.sqrt(sum(c * c for c in q))
+        if abs(n - 1.0) > Q_NORM_TOLERANCE:
+            raise ValueError(f"q must be a unit quaternion [w, x, y, z], its norm is {n:.3g}")
+        q = tuple(c / n for c in q)
+    gyro, accel = _vector(record, "gyro", 3), _vector(record, "accel", 3)
+    if q is None and (gyro is None or accel is None):
+        raise ValueError("neither q nor gyro + accel: a sample needs the attitude or the raw IMU")
+    emg = record.get("emg")
+    if emg is None:
+        emg = (0,) * EMG_CHANNELS
+    elif (not isinstance(emg, (list, tuple)) or len(emg) != EMG_CHANNELS
+          or not all(isinstance(e, int) and not isinstance(e, bool) and -128 <= e <= 127 for e in emg)):
+        raise ValueError(f"emg must be {EMG_CHANNELS} integers in -128..127, got {emg!r}")
+    pose = record.get("pose", POSE_REST)
+    if pose is None:
+        pose = POSE_REST
+    if not (isinstance(pose, int) and not isinstance(pose, bool) and POSE_REST <= pose <= POSE_UNKNOWN):
+        raise ValueError(f"pose must be an integer 0..6 (Table 4.2), got {pose!r}")
+    return ArmbandSample(t=float(record["t"]), q=q, gyro=gyro, accel=accel, emg=tuple(emg), pose=pose)
+
+
+def encode_datagram(s: ArmbandSample) -> bytes:
+    """One UDP datagram: the sample's JSON record, UTF-8, no newline."""
+    return json.dumps(sample_to_record(s), separators=(",", ":")).encode()
+
+
+def decode_datagram(data: bytes) -> ArmbandSample:
+    """The sample of one datagram; ValueError with a one-line reason."""
+    try:
+        record = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"not a JSON record: {exc}") from None
+    return sample_from_record(record)
+
+
+# ------------------------------------------------------------------ files
+def _csv_cell_number(text: str, column: str):
+    """A float cell, or an integer one for the emg and pose columns."""
+    integer = column.startswith(("emg", "pose"))
+    try:
+        return int(text) if integer else float(text)
+    except ValueError:
+        raise ValueError(f"{column}: {text!r} is not {'an integer' if integer else 'a number'}") from None
+
+
+def _csv_row_to_record(row: dict) -> dict:
+    """A CSV row (header CSV_HEADER, empty cells where absent) as a JSON-style record."""
+    record: dict = {}
+    text = {k: (row.get(k) or "").strip() for k in CSV_HEADER}
+    if text["t"]:
+        record["t"] = _csv_cell_number(text["t"], "t")
+    for name, columns in _CSV_GROUPS:
+        cells = [text[c] for c in columns]
+        if any(cells):
+            if not all(cells):
+                raise ValueError(f"{name}: columns {', '.join(columns)} must all be filled or all empty")
+            record[name] = [_csv_cell_number(c, col) for c, col in zip(cells, columns)]
+    emg_columns = CSV_HEADER[11:11 + EMG_CHANNELS]
+    cells = [text[c] for c in emg_columns]
+    if any(cells):
+        if not all(cells):
+            raise ValueError("emg: columns emg0..emg7 must all be filled or all empty")
+        record["emg"] = [_csv_cell_number(c, col) for c, col in zip(cells, emg_columns)]
+    if text["pose"]:
+        record["pose"] = _csv_cell_number(text["pose"], "pose")
+    return record
+
+
+def _record_to_csv_row(record: dict) -> list[str]:
+    cells = [repr(record["t"])]
+    for name, columns in _CSV_GROUPS:
+        value = record.get(name)
+        cells += [repr(c) for c in value] if value is not None else [""] * len(columns)
+    cells += [str(e) for e in record["emg"]]
+    cells.append(str(record["pose"]))
+    return cells
+
+
+def _records(path: Path):
+    """(line number, record dict) of a .jsonl / .json (one record a line) or .csv file."""
+    suffix = path.suffix.lower()
+    with path.open(newline="") as f:
+        if suffix in (".jsonl", ".json"):
+            for number, line in enumerate(f, 1):
+                if line.strip():
+                    try:
+                        yield number, json.loads(line)
+                    except json.JSONDecodeError as exc:
+                        raise ValueError(f"{path}:{number}: not a JSON record: {exc.msg}") from None
+        elif suffix == ".csv":
+            reader = csv.DictReader(f)
+            missing = [c for c in CSV_HEADER if c not in (reader.fieldnames or ())]
+            if missing:
+                raise ValueError(f"{path}:1: missing column {missing[0]!r} (header: {','.join(CSV_HEADER)})")
+            for row in reader:
+                try:
+                    yield reader.line_num, _csv_row_to_record(row)
+                except ValueError as exc:
+                    raise ValueError(f"{path}:{reader.line_num}: {exc}") from None
+        else:
+            raise ValueError(f"{path}: unknown armband file type {suffix!r} (expected .jsonl, .json or .csv)")
+
+
+def load_samples(path) -> list[ArmbandSample]:
+    """The samples of a recording (.jsonl / .json: one JSON record a line; .csv: CSV_HEADER);
+    ValueError naming file:line for bad input, and for a t that does not increase."""
+    path = Path(path)
+    samples: list[ArmbandSample] = []
+    try:
+        for number, record in _records(path):
+            try:
+                sample = sample_from_record(record)
+            except ValueError as exc:
+                raise ValueError(f"{path}:{number}: {exc}") from None
+            if samples and sample.t <= samples[-1].t:
+                raise ValueError(f"{path}:{number}: t {sample.t:g} is not after the previous sample's "
+                                 f"{samples[-1].t:g}")
+            samples.append(sample)
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a text file") from None
+    if not samples:
+        raise ValueError(f"{path}: no samples")
+    return samples
+
+
+def save_samples(path, samples) -> Path:
+    """Write a recording; the format from the suffix (.jsonl / .json or .csv)."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".jsonl", ".json", ".csv"):
+        raise ValueError(f"{path}: unknown armband file type {suffix!r} (expected .jsonl, .json or .csv)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as f:
+        if suffix == ".csv":
+            writer = csv.writer(f, lineterminator="\n")
+            writer.writerow(CSV_HEADER)
+            for s in samples:
+                writer.writerow(_record_to_csv_row(sample_to_record(s)))
+        else:
+            for s in samples:
+                f.write(json.dumps(sample_to_record(s), separators=(",", ":")) + "\n")
+    return path

@@ -329,6 +329,12 @@ class GestureLaw:
         self.base = self.psi_r
         self.psi_m = 0.0
 
+    def set_heading(self, psi: float) -> None:
+        """The vehicle now heads psi (an override turned it): the arm's yaw steers on from there."""
+        self.base += psi - self.psi_r
+        self.psi_r = psi
+        self.out.psi_r = psi
+
     def lose(self) -> GestureOutput:
         """No data (GST_TIMEOUT) or band off: locked, level, the heading held."""
         self.lock.lose()

@@ -107,6 +107,8 @@ class Pilot:
     ticks: int = 0
     start_mode: str | None = None  # the scenario's `mode`, until the first tick arms the vehicle in it
     telemetry_names: tuple = ()  # the start mode's TELEMETRY names, logged as tm_<name> columns
+    armband: tuple = ()  # [vehicles.armband]: (flight time, sample) in order, fed as the clock passes them
+    armband_next: int = 0
 
 
 _ONBOARD_PARAMS = {p.name for p in onboard_params()}
@@ -135,12 +137,14 @@ def make_pilot(scenario: Scenario, spec: VehicleSpec, bridge: LocalBridge) -> Pi
     # no motion capture in the scenario: mocap/kalman fly on ground truth; ins never does
     use_truth = spec.mocap is None and spec.estimator != "ins"
     tick = OnboardTick(onboard, vehicle, use_truth=use_truth)
+    band = spec.armband
+    armband = tuple((band["start"] + s.t, s) for s in band["samples"]) if band else ()
     if spec.mode is not None:
         refused = mode_refusal(spec.mode)
         if refused is not None:
             raise ValueError(f"{spec.name}: mode {refused}")
         return Pilot(spec, onboard, vehicle, tick, bridge, start_mode=spec.mode,
-                     telemetry_names=tuple(vehicle.modes[spec.mode].TELEMETRY))
+                     telemetry_names=tuple(vehicle.modes[spec.mode].TELEMETRY), armband=armband)
     result = vehicle.fly_trajectory(make_trajectory(spec.trajectory, spec.airframe.mass))
     if not result.ok:
         raise ValueError(f"{spec.name}: {result.text}")
@@ -157,8 +161,9 @@ class RunResult:
     sim_time: float
 
 
-def run_scenario(scenario: Scenario, duration: float | None = None, progress=None) -> RunResult:
-    """Fly the scenario; `progress(sim_t, total)` is called about 100 times if given."""
+def run_scenario(scenario: Scenario, duration: float | None = None, progress=None, on_tick=None) -> RunResult:
+    """Fly the scenario; `progress(sim_t, total)` is called about 100 times if given; `on_tick(t, pilots)`
+    before every control tick (a test's joystick or ground-station command mid-flight)."""
     duration = scenario.duration if duration is None else duration
     world = build_world(scenario)
     sim = LocalSim(world, scenario.control_rate, scenario.origin)
@@ -174,7 +179,11 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
     stopped = None
     for tick in range(ticks + 1):
         t = world.t
+        if on_tick is not None:
+            on_tick(t, pilots)
         for vehicle, pilot in zip(world.vehicles, pilots):
+            if pilot.armband:
+                _feed_armband(pilot, t)
             _control_tick(pilot, clock)
             if not all(math.isfinite(u) for u in vehicle.commands) or not finite_state(vehicle.body.state):
                 stopped = (t, vehicle.name)  # numbers went non-finite: end the run, keep the log
@@ -238,6 +247,16 @@ def _align(vehicle, pilot: Pilot, dt: float) -> None:
         imu = vehicle.imu.sample(t, still, at_rest)
         est.on_imu(t, imu.accel, imu.gyro)
         est.on_mag(t, imu.mag)
+
+
+def _feed_armband(pilot: Pilot, t: float) -> None:
+    """The armband samples due by flight time t, then the link-clock checks (the runner's link clock is
+    the flight clock), so that a silent band is noticed after its timeout."""
+    samples, vehicle = pilot.armband, pilot.vehicle
+    while pilot.armband_next < len(samples) and samples[pilot.armband_next][0] <= t + 1e-9:
+        vehicle.feed("armband", t, samples[pilot.armband_next][1])
+        pilot.armband_next += 1
+    vehicle.check_links(t)
 
 
 def _control_tick(pilot: Pilot, clock) -> None:

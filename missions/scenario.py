@@ -91,6 +91,16 @@ FLIGHT_VEHICLE_SCHEMA = {
     "trajectory": Field(dict, default=None, doc="reference generator; kind = " + " | ".join(TRAJECTORY_SCHEMAS)),
     "mode": Field(str, default=None, doc="instead of the trajectory: armed at t = 0 in this flight mode, as a "
                   "ground station's DO_SET_MODE asks (HOLD, TAKEOFF, THROW, ...; docs/modes.md)"),
+    "armband": Table({
+        "replay": Field(str, default="", doc="a recording (.jsonl / .csv, docs/GESTURES.md), relative to the "
+                        "scenario file or the repository"),
+        "script": Field(str, default="", doc="instead: a gesture script or a named one of "
+                        "missions/armband_script.py (session, loops)"),
+        "rate": Field(float, default=50.0, unit="Hz", min=1.0, max=1000.0, doc="the script's sample rate"),
+        "seed": Field(int, default=0, min=0, doc="the script's random seed (tremor, EMG)"),
+        "start": Field(float, default=0.0, unit="s", min=0.0, doc="flight time of the first sample"),
+    }, optional=True, doc="an armband stream fed to the vehicle (GESTURE mode, docs/GESTURES.md): each sample "
+       "when the flight clock passes start + its t"),
     "estimator": Field(str, default="mocap", choices=tuple(ESTIMATORS),
                        doc="mocap: use motion-capture samples as they come (the thesis); "
                            "kalman: fuse them with the accelerometer; without [vehicles.mocap] both "
@@ -147,6 +157,7 @@ class VehicleSpec(sitl_scenario.SimVehicleSpec):
     trajectory: dict
     mode: str | None  # armed in this mode at t = 0 instead of flying `trajectory`
     estimator: str
+    armband: dict | None = None  # [vehicles.armband]: replay (a resolved path) or script, rate, seed, start
 
 
 @dataclass(kw_only=True)
@@ -193,7 +204,36 @@ def _vehicle(body: sitl_scenario.SimVehicleSpec, v: dict, source: str, key: str)
                           f"add [vehicles.gps] or [vehicles.mocap]")
     return VehicleSpec(**vars(body), controller=v["controller"], params=params,
                        trajectory=_trajectory(v["trajectory"], source, f"{key}.trajectory"), mode=v["mode"],
-                       estimator=v["estimator"])
+                       estimator=v["estimator"], armband=_armband(v["armband"], source, f"{key}.armband"))
+
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _armband(data: dict | None, source: str, key: str) -> dict | None:
+    """[vehicles.armband] checked: exactly one of replay and script; replay resolved to a file."""
+    if data is None:
+        return None
+    if bool(data["replay"]) == bool(data["script"]):
+        raise ConfigError(f"{source}: {key}: give exactly one of replay = \"FILE\" and script = \"...\"")
+    from companion.armband import load_samples  # the armband's I/O only for scenarios that use it
+    from missions.armband_script import scripts, synthetic_samples
+    if data["replay"]:
+        here = Path(source).parent
+        found = [c for c in (here / data["replay"], REPO / data["replay"]) if c.is_file()]
+        if not found:
+            raise ConfigError(f"{source}: {key}.replay: {data['replay']}: no such file (relative to the scenario "
+                              f"file or the repository)")
+        try:
+            samples = load_samples(found[0])
+        except ValueError as exc:
+            raise ConfigError(f"{source}: {key}.replay: {exc}") from None
+        return {**data, "replay": str(found[0]), "samples": samples}
+    try:
+        samples = synthetic_samples(scripts.get(data["script"], data["script"]), data["rate"], data["seed"])
+    except ValueError as exc:
+        raise ConfigError(f"{source}: {key}.script: {exc}") from None
+    return {**data, "samples": samples}
 
 
 def scenario_from_dict(data: dict, source: str) -> Scenario:

@@ -39,7 +39,7 @@ SCENARIO_DIR = Path(__file__).resolve().parent.parent / "missions" / "scenarios"
 
 # The flight stack's keys (missions/scenario.py defines them; a test checks the two lists agree).
 FLIGHT_KEYS = ("control", "metrics", "campaign")
-VEHICLE_FLIGHT_KEYS = ("controller", "params", "trajectory", "mode", "estimator")
+VEHICLE_FLIGHT_KEYS = ("controller", "params", "trajectory", "mode", "estimator", "armband")
 
 VEHICLE_SCHEMA = {
     "name": Field(str, default="", doc="label in logs and plots"),

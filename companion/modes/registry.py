@@ -5,6 +5,7 @@ the mode manager, the MAVLink server's mode tables and `quatstack gcs mode` all 
 """
 
 from companion.modes.descend import Descend
+from companion.modes.gesture import Gesture
 from companion.modes.guided import Guided
 from companion.modes.hold import Hold
 from companion.modes.idle import Disarmed, GroundIdle
@@ -29,4 +30,5 @@ MODES = (
     Descend,
     Trajectory,
     Throw,
+    Gesture,
 )

@@ -1,0 +1,213 @@
+"""The GESTURE mode (companion/modes/gesture.py) flown in lockstep SITL by the runner: an armband
+stream from the synthetic generator (missions/armband_script.py) or a shipped recording, a joystick
+(MANUAL_CONTROL samples) and MAV_CMD_USER_1 fed mid-flight through the runner's on_tick hook."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.mavlink_server import ManualControl
+from companion.modes.base import ModeCommand
+from companion.modes.gesture import MAV_CMD_USER_1
+from companion.quat import euler_zyx
+from companion.reports import RESULT_ACCEPTED, RESULT_DENIED
+from missions.runner import run_scenario
+from missions.scenario import load_scenario, scenario_from_dict
+from vocabulary.toml_schema import ConfigError
+
+START = 2.0  # flight time of the first armband sample: the climb to GST_ALT is over by then
+UNLOCK = "rest for 1; double_tap; rest for 1"
+
+
+def scenario(script: str, duration: float, params: dict | None = None, airframe: str = "ardrone2"):
+    return scenario_from_dict({"name": "gesture_test", "duration": duration, "seed": 1, "vehicles": [{
+        "airframe": airframe, "position": [0.0, 0.0, 0.0], "mode": "GESTURE", "params": params or {},
+        "armband": {"script": script, "start": START}}]}, "gesture_test.toml")
+
+
+def fly(script: str, duration: float, params=None, on_tick=None, cut: float | None = None):
+    """Run the script; cut: the band goes silent from that script time on (mid-gesture)."""
+    sc = scenario(script, duration, params)
+    band = sc.vehicles[0].armband
+    if cut is not None:
+        band["samples"] = [s for s in band["samples"] if s.t < cut]
+    result = run_scenario(sc, on_tick=on_tick)
+    name = next(iter(result.logs))
+    return result, result.logs[name]
+
+
+def texts(pilot_or_result) -> list[str]:
+    vehicle = pilot_or_result.vehicle
+    return [e.text for e in vehicle.events if e.kind == "text"]
+
+
+def window(log, start, end):
+    return (log["t"] >= start + START) & (log["t"] <= end + START)
+
+
+def unwrapped_heading(log) -> np.ndarray:
+    w, x, y, z = (log[k] for k in ("q_w", "q_x", "q_y", "q_z"))
+    return np.unwrap(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+
+
+def keep_pilots(store):
+    def hook(t, pilots):
+        store["pilot"] = pilots[0]
+    return hook
+
+
+def test_session_recording_limits_cut_off_and_two_turns_without_heading_jump():
+    """The shipped session: the reference saturates at +-15 deg on both sides of both axes, the dropped
+    arm levels it, the altitude is held, and the two full turns fly without a heading jump."""
+    result = run_scenario(load_scenario("gesture_session"))
+    log = next(iter(result.logs.values()))
+    assert not result.metrics[next(iter(result.metrics))]["crashed"]
+    thm, thr, phr = log["tm_GST_THM"], log["tm_GST_THR"], log["tm_GST_PHR"]
+    assert thr.max() == pytest.approx(15.0) and thr.min() == pytest.approx(-15.0)
+    assert np.all(np.abs(thr) <= 15.0 + 1e-9) and np.all(np.abs(phr) <= 15.0 + 1e-9)
+    assert phr.max() > 5.0 and phr.min() < -5.0  # 30 deg of roll: S (0.52 rad)^3 = 6.6 deg, both ways
+    dropped = thm > 60.0
+    assert dropped.sum() > 50 and np.all(thr[dropped] == 0.0)  # (4.14): the dropped arm levels it
+    flying = log["t"] > 6.0
+    assert np.all(np.abs(log["p_z"][flying] - 1.5) < 0.35)  # the vertical channel holds GST_ALT
+    psi = unwrapped_heading(log)
+    turns = log["t"] > 28.0
+    assert math.degrees(psi[-1] - psi[turns][0]) == pytest.approx(720.0, abs=15.0)
+    assert math.degrees(np.max(np.abs(np.diff(psi)))) < 1.0  # per 4 ms tick: no jump
+    assert log["tm_GST_PSR"].max() == pytest.approx(720.0, abs=5.0)
+
+
+def test_band_silent_past_timeout_locks_level_holds_yaw_and_position():
+    store = {}
+    cut = 2.3 + 2.0 + 2.0  # mid-tilt: the last sample
+    _, log = fly(UNLOCK + "; yaw 60 for 2; tilt forward 30 for 4; rest for 4", 13.0, on_tick=keep_pilots(store),
+                 cut=cut)
+    t = log["t"]
+    cut += START
+    before, after = (t > cut - 0.5) & (t < cut), t > cut + 0.5 + 0.05
+    assert np.all(log["tm_GST_LOCK"][before] == 0) and log["tm_GST_THR"][before].max() > 1.0
+    assert np.all(log["tm_GST_LOCK"][after] == 1) and np.all(log["tm_GST_THR"][after] == 0.0)
+    assert "Gesture: locked (band lost)" in texts(store["pilot"])
+    psi = np.degrees(unwrapped_heading(log))
+    assert np.all(np.abs(psi[after] - 60.0) < 3.0)  # the heading held
+    late = t > t[-1] - 1.0
+    speed = np.hypot(log["v_x"][late], log["v_y"][late])
+    assert np.hypot(log["v_x"], log["v_y"])[before].max() > 0.5 and speed.max() < 0.1  # stopped at a point, not drifting on
+    assert np.ptp(log["p_x"][late]) < 0.1
+
+
+def test_band_taken_off_locks_level_and_holds_yaw():
+    store = {}
+    _, log = fly(UNLOCK + "; yaw 45 for 2; tilt right 35 for 3; off for 4", 12.0, on_tick=keep_pilots(store))
+    off = log["t"] > START + 2.3 + 2.0 + 2.9 + 0.1
+    assert np.all(log["tm_GST_LOCK"][off] == 1) and np.all(log["tm_GST_PHR"][off] == 0.0)
+    assert "Gesture: locked (band off)" in texts(store["pilot"])
+    assert np.all(np.abs(np.degrees(unwrapped_heading(log))[off] - 45.0) < 3.0)
+
+
+def test_locked_from_the_start_until_a_double_tap():
+    _, log = fly("rest for 1; tilt forward 40 for 3; double_tap; tilt forward 40 for 3", 10.0)
+    first = window(log, 0.5, 3.5)
+    assert np.all(log["tm_GST_LOCK"][first] == 1) and np.all(log["tm_GST_THR"][first] == 0.0)
+    assert np.abs(log["v_x"][first]).max() < 0.2  # held while the arm tilts
+    second = window(log, 5.0, 6.5)
+    assert np.all(log["tm_GST_THR"][second] == pytest.approx(15.0)) and log["v_x"][second][-1] > 0.5
+
+
+def test_joystick_override_takes_over_within_one_position_loop_tick_and_hands_back():
+    seen = {}
+
+    def joystick(t, pilots):
+        pilot = seen["pilot"] = pilots[0]
+        if 6.0 <= t < 8.0:
+            if "fed" in seen and "ref" not in seen:
+                seen["ref"] = pilot.onboard.last_reference  # the tick that got the first sample
+            seen.setdefault("fed", t)
+            pilot.vehicle.feed("manual_control", t, ManualControl(0.5, -0.25, 0.5, 0.0))
+        elif 8.0 <= t < 11.0:
+            pilot.vehicle.feed("manual_control", t, ManualControl(0.0, 0.0, 0.5, 0.0))  # centred
+
+    _, log = fly(UNLOCK + "; tilt back 40 for 8", 13.0, on_tick=joystick)
+    tilt = math.radians(20.0)  # GST_JOY_TILT at full stick
+    roll, pitch, _ = euler_zyx(seen["ref"].q)
+    assert (roll, pitch) == pytest.approx((-0.25 * tilt, 0.5 * tilt), abs=1e-6)  # 4.21 at once, not the band's
+    over = (log["t"] > 6.5) & (log["t"] < 8.0)
+    assert np.all(log["tm_GST_OVR"][over] == 1)
+    assert np.all(np.abs(log["p_z"][over] - 1.5) < 0.2)  # the throttle centred: altitude held
+    assert "Gesture: joystick override" in texts(seen["pilot"])
+    back = log["t"] > 10.2  # centred for GST_JOY_HAND = 2 s: the band flies again
+    assert np.all(log["tm_GST_OVR"][back] == 0)
+    assert "Gesture: back to the band (sticks centred)" in texts(seen["pilot"])
+
+
+def test_joystick_silent_hands_back_to_the_band():
+    seen = {}
+
+    def joystick(t, pilots):
+        seen["pilot"] = pilots[0]
+        if 5.0 <= t < 6.0:
+            pilots[0].vehicle.feed("manual_control", t, ManualControl(0.0, 0.0, 0.5, 0.6))
+
+    _, log = fly(UNLOCK + "; rest for 6", 9.0, on_tick=joystick)
+    assert log["tm_GST_OVR"][(log["t"] > 5.1) & (log["t"] < 6.0)].min() == 1
+    assert np.all(log["tm_GST_OVR"][log["t"] > 6.6] == 0)
+    assert "Gesture: back to the band (joystick lost)" in texts(seen["pilot"])
+    psi = np.degrees(unwrapped_heading(log))
+    assert psi[log["t"] > 8.0].max() < -20.0  # the yaw stick turned it clockwise (60 deg/s x 0.6)
+
+
+def test_grip_recaptures_the_neutral_pose():
+    store = {}
+    _, log = fly(UNLOCK + "; yaw 90 for 2; grip for 1; rest for 2", 9.0, on_tick=keep_pilots(store))
+    assert "Gesture: neutral pose captured" in texts(store["pilot"])
+    assert log["tm_GST_GRIP"].max() == 1 and log["tm_GST_EMG"].max() > 300.0
+    after = window(log, 5.5, 6.5)
+    assert np.all(np.abs(log["tm_GST_PSM"][after]) < 3.0)  # the arm's yaw is about the new neutral
+    assert np.all(np.abs(log["tm_GST_PSR"][after] - 90.0) < 3.0)  # the vehicle kept its heading
+
+
+def test_failed_sequence_keeps_hovering():
+    store = {}
+    _, log = fly(UNLOCK + "; rest for 1; double_tap; up; down; rest for 5", 11.0, on_tick=keep_pilots(store))
+    assert "Gesture: sequence not recognised, hovering" in texts(store["pilot"])
+    assert log["tm_GST_LOOPS"].max() == 0
+    late = log["t"] > START + 4.0
+    assert np.ptp(log["p_x"][late]) < 0.3 and np.all(np.abs(log["p_z"][late] - 1.5) < 0.2)
+
+
+def test_user_1_is_denied_outside_gesture_on_the_ground_and_while_climbing():
+    answers = {}
+
+    def command(t, pilots):
+        vehicle = pilots[0].vehicle
+        if vehicle.mode == "GESTURE":
+            key = "climbing" if vehicle.in_air and vehicle.modes["GESTURE"].climbing else "ground"
+            if not vehicle.in_air or key == "climbing":
+                answers.setdefault(key, vehicle.command(ModeCommand(MAV_CMD_USER_1, (0.0, 2.0) + (math.nan,) * 6)))
+        if t > 3.0 and "bad" not in answers:
+            answers["bad"] = vehicle.command(ModeCommand(MAV_CMD_USER_1, (0.0, 4.0) + (math.nan,) * 6))
+            vehicle.hold()
+            answers["hold"] = vehicle.command(ModeCommand(MAV_CMD_USER_1, (0.0, 1.0) + (math.nan,) * 6))
+
+    fly("rest for 2", 3.5, on_tick=command)
+    assert answers["ground"].result == RESULT_DENIED and "not flying" in answers["ground"].text
+    assert answers["climbing"].result == RESULT_DENIED and "climbing" in answers["climbing"].text
+    assert answers["bad"].result == RESULT_DENIED and "1, 2 or 3" in answers["bad"].text
+    assert answers["hold"].result == RESULT_DENIED and "not in GESTURE" in answers["hold"].text
+
+
+def test_sensitivities_that_break_4_7_refuse_the_mode():
+    with pytest.raises(ValueError, match=r"Gesture denied: GST_S_THETA = 0.2 breaks \(4.7\)"):
+        fly("rest for 1", 1.0, params={"GST_S_THETA": 0.2})
+
+
+def test_armband_key_is_checked():
+    with pytest.raises(ConfigError, match="exactly one of replay"):
+        scenario_from_dict({"vehicles": [{"airframe": "ardrone2", "armband": {}}]}, "x.toml")
+    with pytest.raises(ConfigError, match=r"armband.replay: nope.jsonl: no such file"):
+        scenario_from_dict({"vehicles": [{"airframe": "ardrone2", "armband": {"replay": "nope.jsonl"}}]}, "x.toml")
+    with pytest.raises(ConfigError, match=r"armband.script: .*wave"):
+        scenario_from_dict({"vehicles": [{"airframe": "ardrone2", "armband": {"script": "wave 3"}}]}, "x.toml")

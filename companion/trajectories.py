@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 
 from companion.control.base import Reference, VehicleState
+from companion.params import ParamSet
+from companion.pirouette import PIROUETTE_PARAMS, Pirouette
 from companion.quat import mul
 from companion.reference import make_continuous, yaw_look_at, yaw_quaternion
 
@@ -145,3 +147,23 @@ class Flip:
         q = mul(self.q_z, q_turn)
         return Reference(self.point, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), self.q_z,
                          q=q, w=(ax * rate, ay * rate, az * rate), thrust=self.thrust)
+
+
+class PirouetteAt:
+    """Hold `point`; at `start` fly `loops` pitch loops (companion/pirouette.py) from wherever the
+    vehicle is then, and hover back at that starting point: the loops measured without a mode."""
+
+    def __init__(self, model, point=(0.0, 0.0, 3.0), start: float = 3.0, loops: int = 1, yaw: float = 0.0,
+                 params: dict | None = None):
+        self.model, self.point, self.t0, self.loops, self.yaw = model, tuple(point), start, loops, yaw
+        self.params = ParamSet(PIROUETTE_PARAMS, params)
+        self.q_z = yaw_quaternion(yaw)
+        self.pirouette = None
+
+    def sample(self, t: float, state: VehicleState | None = None) -> Reference:
+        if t < self.t0:
+            return Reference(self.point, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), self.q_z)
+        if self.pirouette is None:
+            start = state if state is not None else VehicleState(self.point, q=self.q_z)
+            self.pirouette = Pirouette(self.model, self.params, self.loops, t, start, self.yaw)
+        return self.pirouette.sample(t, state)

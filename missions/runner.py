@@ -66,7 +66,7 @@ def vehicle_model(airframe: Airframe) -> VehicleModel:
         motor_time_constant=airframe.motor_time_constant)
 
 
-def make_trajectory(spec: dict, mass: float = 1.0):
+def make_trajectory(spec: dict, model: VehicleModel):
     kind = spec["kind"]
     yaw = math.radians(spec.get("yaw_deg", 0.0))
     look_at = spec.get("look_at")
@@ -82,7 +82,9 @@ def make_trajectory(spec: dict, mass: float = 1.0):
                                         spec["ramp"], yaw, look_at)
     if kind == "flip":
         return trajectories.Flip(spec["point"], spec["start"], spec["duration"], math.radians(spec["angle_deg"]),
-                                 spec["axis"], spec["thrust_fraction"], mass, yaw)
+                                 spec["axis"], spec["thrust_fraction"], model.mass, yaw)
+    if kind == "pirouette":
+        return trajectories.PirouetteAt(model, spec["point"], spec["start"], spec["loops"], yaw, spec["params"])
     raise ValueError(f"unknown trajectory kind {kind!r}")
 
 
@@ -141,7 +143,7 @@ def make_pilot(scenario: Scenario, spec: VehicleSpec, bridge: LocalBridge) -> Pi
             raise ValueError(f"{spec.name}: mode {refused}")
         return Pilot(spec, onboard, vehicle, tick, bridge, start_mode=spec.mode,
                      telemetry_names=tuple(vehicle.modes[spec.mode].TELEMETRY))
-    result = vehicle.fly_trajectory(make_trajectory(spec.trajectory, spec.airframe.mass))
+    result = vehicle.fly_trajectory(make_trajectory(spec.trajectory, onboard.model))
     if not result.ok:
         raise ValueError(f"{spec.name}: {result.text}")
     return Pilot(spec, onboard, vehicle, tick, bridge)  # TRAJECTORY: no mode telemetry to log

@@ -22,6 +22,7 @@ from pathlib import Path
 from companion.control import CONTROLLER_NAMES, vehicle_param_specs
 from companion.estimator import ESTIMATORS
 from companion.params import ParamError, ParamSet
+from companion.pirouette import PIROUETTE_PARAMS
 from companion.vehicle import Vehicle
 from missions.campaign_draws import DIST_DOC, parse_draws
 from missions.campaign_plots import SUMMARY_PLOTS
@@ -81,6 +82,15 @@ TRAJECTORY_SCHEMAS = {
         "axis": Field(str, default="pitch", choices=("pitch", "roll"), doc="body axis"),
         "thrust_fraction": Field(float, default=0.6, min=0.0, max=3.0, doc="thrust during the flip / hover thrust"),
         "yaw_deg": Field(float, default=0.0, unit="deg", doc="heading"),
+    },
+    "pirouette": {
+        "kind": Field(str),
+        "point": Field(("vec", 3), default=(0.0, 0.0, 3.0), unit="m", doc="point held before; the loops "
+                       "start from where the vehicle is at `start` and end hovering there"),
+        "start": Field(float, default=3.0, unit="s", min=0.0, doc="when the pirouette starts (its climb)"),
+        "loops": Field(int, default=1, min=1, max=3, doc="full 360 deg pitch loops (companion/pirouette.py)"),
+        "yaw_deg": Field(float, default=0.0, unit="deg", doc="heading of the loops"),
+        "params": Field(dict, default=None, doc="PIR_* parameter overrides (docs/GESTURES.md, Pirouettes)"),
     },
 }
 
@@ -168,7 +178,13 @@ def _trajectory(data: dict | None, source: str, key: str) -> dict:
     if kind not in TRAJECTORY_SCHEMAS:
         raise ConfigError(f"{source}: {key}.kind: {kind!r} is not one of "
                           f"{', '.join(map(repr, TRAJECTORY_SCHEMAS))}")
-    return parse(data, TRAJECTORY_SCHEMAS[kind], source, key + ".")
+    spec = parse(data, TRAJECTORY_SCHEMAS[kind], source, key + ".")
+    if kind == "pirouette":
+        try:
+            ParamSet(PIROUETTE_PARAMS, spec["params"])
+        except ParamError as exc:
+            raise ConfigError(f"{source}: {key}.params.{exc}") from None
+    return spec
 
 
 def flight_param_specs(controller: str) -> list:

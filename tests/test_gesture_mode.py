@@ -14,6 +14,7 @@ from companion.modes.base import ModeCommand
 from companion.modes.gesture import MAV_CMD_USER_1
 from companion.quat import euler_zyx
 from companion.reports import RESULT_ACCEPTED, RESULT_DENIED
+from missions.gesture_metrics import altitude_loss, count_loops, heading_jumps, headings
 from missions.runner import run_scenario
 from missions.scenario import load_scenario, scenario_from_dict
 from vocabulary.toml_schema import ConfigError
@@ -48,9 +49,13 @@ def window(log, start, end):
     return (log["t"] >= start + START) & (log["t"] <= end + START)
 
 
+def attitude(log, mask=None) -> np.ndarray:
+    q = np.stack([log[k] for k in ("q_w", "q_x", "q_y", "q_z")], axis=1)
+    return q if mask is None else q[mask]
+
+
 def unwrapped_heading(log) -> np.ndarray:
-    w, x, y, z = (log[k] for k in ("q_w", "q_x", "q_y", "q_z"))
-    return np.unwrap(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+    return headings(attitude(log))
 
 
 def keep_pilots(store):
@@ -76,7 +81,7 @@ def test_session_recording_limits_cut_off_and_two_turns_without_heading_jump():
     psi = unwrapped_heading(log)
     turns = log["t"] > 28.0
     assert math.degrees(psi[-1] - psi[turns][0]) == pytest.approx(720.0, abs=15.0)
-    assert math.degrees(np.max(np.abs(np.diff(psi)))) < 1.0  # per 4 ms tick: no jump
+    assert math.degrees(heading_jumps(attitude(log))) < 1.0  # per 4 ms tick: no jump
     assert log["tm_GST_PSR"].max() == pytest.approx(720.0, abs=5.0)
 
 
@@ -211,3 +216,46 @@ def test_armband_key_is_checked():
         scenario_from_dict({"vehicles": [{"airframe": "ardrone2", "armband": {"replay": "nope.jsonl"}}]}, "x.toml")
     with pytest.raises(ConfigError, match=r"armband.script: .*wave"):
         scenario_from_dict({"vehicles": [{"airframe": "ardrone2", "armband": {"script": "wave 3"}}]}, "x.toml")
+
+
+# the loops: the AR.Drone 2's bound on the altitude lost per loop count, as measured for the
+# pirouettes (docs/GESTURES.md "Pirouettes"), at the 4 m the gesture_loops scenario climbs to
+LOSS_BOUND = {1: 0.5, 2: 1.5, 3: 3.0}
+
+
+def test_loops_recording_flies_three_two_one_loops_and_returns_to_hover():
+    store = {}
+    result = run_scenario(load_scenario("gesture_loops"), on_tick=keep_pilots(store))
+    log = next(iter(result.logs.values()))
+    assert not next(iter(result.metrics.values()))["crashed"]
+    t = log["t"]
+    asked = t[1:][np.diff(log["tm_GST_LOOPS"]) != 0]
+    done = t[1:][np.diff(log["tm_GST_DONE"]) > 0]
+    assert list(log["tm_GST_LOOPS"][np.searchsorted(t, asked) + 1]) == [3, 2, 1]
+    assert log["tm_GST_DONE"][-1] == 6
+    assert len(done) == 3
+    windows = [(11.5, done[0]), (done[0] + 0.1, done[1]), (done[1] + 0.1, done[2])]
+    for (a, b), loops in zip(windows, (3, 2, 1)):
+        w = (t >= a) & (t <= b)
+        assert count_loops(attitude(log, w)) == loops
+        assert altitude_loss(log, a, b) <= LOSS_BOUND[loops]
+        end = np.searchsorted(t, b)
+        assert abs(log["p_x"][end]) < 0.3 and abs(log["p_y"][end]) < 0.3  # back where the loops began
+        assert abs(log["p_z"][end] - 4.0) < 0.3
+    for words in ("Gesture: 3 loops", "Gesture: 2 loops", "Gesture: 1 loop"):
+        assert words in texts(store["pilot"])
+
+
+def test_user_1_from_a_ground_station_flies_the_loops():
+    answers = {}
+
+    def command(t, pilots):
+        if t > 5.0 and "two" not in answers:
+            answers["two"] = pilots[0].vehicle.command(ModeCommand(MAV_CMD_USER_1, (0.0, 2.0) + (math.nan,) * 6))
+
+    _, log = fly("rest for 15", 16.0, params={"GST_ALT": 4.0}, on_tick=command)
+    assert answers["two"].result == RESULT_ACCEPTED
+    after = log["t"] > 5.0
+    assert count_loops(attitude(log, after)) == 2 and log["tm_GST_DONE"][-1] == 2
+    assert altitude_loss(log, 5.0, 16.0) <= LOSS_BOUND[2]
+    assert abs(log["p_x"][-1]) < 0.3 and abs(log["p_z"][-1] - 4.0) < 0.3

@@ -256,12 +256,12 @@ class Gesture(Mode):
                 self.climbing = False
                 ctx.text(Severity.INFO, "Gesture: at altitude")
             return ctx.track(t, self.hold_point)
-        if self.pending_loops:
+        if self.pending_loops and not self._returning(t):
             loops, self.pending_loops = self.pending_loops, 0
-            if not self.override and self.pirouette is None:
-                refused = self._start_loops(loops, t, state)
-                if refused:
-                    ctx.text(Severity.WARNING, refused)
+            refused = "Gesture loops denied: joystick override" if self.override else \
+                self._start_loops(loops, t, state)
+            if refused:
+                ctx.text(Severity.WARNING, refused)
         if self.pirouette is not None:
             return self._loops(t, state)
         if self.override:
@@ -320,6 +320,11 @@ class Gesture(Mode):
         climb_rate = climb * (prm["NAV_SPEED_UP"] if climb > 0.0 else prm["NAV_SPEED_DN"])
         self.holding = False
         return self._attitude(t, state, q_joy, climb_rate)
+
+    def _returning(self, t) -> bool:
+        """Loops over, flying back to where they began: a sequence asked now waits for the hover."""
+        pir = self.pirouette
+        return pir is not None and pir.phase(t) in ("return", "hover")
 
     def _loops(self, t, state) -> Reference:
         ctx, pir = self.ctx, self.pirouette

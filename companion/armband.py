@@ -22,8 +22,11 @@ from __future__ import annotations
 import csv
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+
+from companion.attitude_filter import ComplementaryAttitude
+from companion.params import Param
 
 POSE_REST, POSE_FIST, POSE_WAVE_IN, POSE_WAVE_OUT, POSE_SPREAD, POSE_DOUBLE_TAP, POSE_UNKNOWN = range(7)
 POSE_NAMES = ("rest", "fist", "wave in", "wave out", "spread fingers", "double tap", "unknown")
@@ -235,3 +238,59 @@ def save_samples(path, samples) -> Path:
             for s in samples:
                 f.write(json.dumps(sample_to_record(s), separators=(",", ":")) + "\n")
     return path
+
+
+# ------------------------------------------------------------------ raw IMU -> attitude
+ARMBAND_PARAMS = [
+    Param("ARM_ACC_KP", 1.0, "1/s", "armband raw IMU: accelerometer (gravity) gain on the forearm's roll/pitch; "
+          "chosen, not from the thesis", min=0.0, max=50.0),
+    Param("ARM_ACC_GATE", 2.0, "m/s^2", "armband raw IMU: accelerometer trust 1 - abs(norm(a) - g)/gate, none "
+          "beyond (an arm moving fast); 0: always trusted", min=0.0, max=20.0),
+    Param("ARM_GYR_KI", 0.1, "1/s", "armband raw IMU: gyro bias integral gain (roll/pitch only: yaw has no "
+          "reference and drifts); 0: no bias estimate", min=0.0, max=10.0),
+]
+_FILTER_FIXED = {"EST_ACC_RGATE": 0.0, "EST_VAID_KP": 0.0, "EST_VAID_WIN": 0.5, "EST_MAG_KP": 0.0,
+                 "EST_MAG_DECL": 0.0, "EST_MOC_KP": 0.0, "EST_GYR_BMAX": 0.1}
+_FILTER_FROM = {"EST_ACC_KP": "ARM_ACC_KP", "EST_ACC_GATE": "ARM_ACC_GATE", "EST_GYR_KI": "ARM_GYR_KI"}
+
+
+class _FilterParams:
+    """The complementary filter's EST_* names read from the live ARM_* parameters (a PARAM_SET acts
+    at once); the aids an armband does not have (velocity, magnetometer, mocap) switched off."""
+
+    def __init__(self, params):
+        self.params = params
+
+    def __getitem__(self, name: str) -> float:
+        if name in _FILTER_FROM:
+            return self.params[_FILTER_FROM[name]]
+        return _FILTER_FIXED[name]
+
+
+class ArmbandAttitude:
+    """Fills q of raw-IMU samples (gyro + accel, no q) with companion/attitude_filter.py's
+    complementary filter: roll and pitch from the accelerometer, yaw from the gyro alone, so the
+    heading drifts (no magnetometer; the gesture law reads the arm relative to its neutral pose,
+    and the custom pose re-captures it).  Samples that carry q pass unchanged.
+
+        fill(sample) -> sample with q, or None while the filter has not aligned (the first still
+        sample at about 1 g aligns it; heading 0 then)
+    A sample whose t is not after the previous one starts a new stream: the filter aligns again.
+    params: a mapping with ARM_ACC_KP, ARM_ACC_GATE, ARM_GYR_KI (default: ARMBAND_PARAMS' defaults).
+    """
+
+    def __init__(self, params=None):
+        self.params = params if params is not None else {p.name: p.default for p in ARMBAND_PARAMS}
+        self._filter = None
+        self._t = None
+
+    def fill(self, s: ArmbandSample) -> ArmbandSample | None:
+        if s.q is not None:
+            return s
+        if self._filter is None or (self._t is not None and s.t <= self._t):
+            self._filter = ComplementaryAttitude(_FilterParams(self.params))
+        self._t = s.t
+        self._filter.on_imu(s.t, s.accel, s.gyro)
+        if not self._filter.ok:
+            return None
+        return replace(s, q=self._filter.q)

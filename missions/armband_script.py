@@ -279,17 +279,16 @@ def synthetic_samples(script: str, rate: float = 50.0, seed: int = 0) -> list[Ar
 
 
 def raw_imu(samples: list[ArmbandSample], keep_q: bool = False) -> list[ArmbandSample]:
-    """The same samples as a band sending raw IMU: gyro (rad/s, forearm frame) from the change
-    of q between samples, accel = gravity's specific force in the forearm frame (the arm's own
-    acceleration neglected); q dropped unless keep_q.  A gap (silence) restarts the gyro at 0."""
+    """The same samples as a band sending raw IMU: gyro (rad/s, forearm frame) the rate at each
+    sample (central difference of q over its neighbours; one-sided at the ends of the stream and
+    of a silence), accel = gravity's specific force in the forearm frame (the arm's own
+    acceleration neglected); q dropped unless keep_q."""
     out = []
     for i, s in enumerate(samples):
-        gyro = (0.0, 0.0, 0.0)
-        if i + 1 < len(samples):
-            nxt = samples[i + 1]
-            dt = nxt.t - s.t
-            if 0.0 < dt <= 0.1:
-                gyro = _body_rate(s.q, nxt.q, dt)
+        before = samples[i - 1] if i > 0 and 0.0 < s.t - samples[i - 1].t <= 0.1 else s
+        after = samples[i + 1] if i + 1 < len(samples) and 0.0 < samples[i + 1].t - s.t <= 0.1 else s
+        dt = after.t - before.t
+        gyro = _body_rate(before.q, after.q, dt) if dt > 0.0 else (0.0, 0.0, 0.0)
         accel = rotate_inv(s.q, (0.0, 0.0, G))
         out.append(ArmbandSample(t=s.t, q=s.q if keep_q else None, gyro=gyro, accel=accel,
                                  emg=s.emg, pose=s.pose))

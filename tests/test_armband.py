@@ -196,12 +196,12 @@ def test_raw_imu_gyro_integrates_back_to_the_attitude():
     raw = raw_imu(samples)
     assert all(s.q is None for s in raw)
     q = samples[0].q
-    for a, b in zip(raw, raw[1:]):
+    for a, b in zip(raw, raw[1:]):  # trapezoid, as an IMU's rates are integrated
         dt = b.t - a.t
-        q = normalize(mul(q, from_rotation_vector(tuple(w * dt for w in a.gyro))))
-    assert max(abs(x - y) for x, y in zip(q, samples[-1].q)) < 1e-6
+        q = normalize(mul(q, from_rotation_vector(tuple(0.5 * (u + v) * dt for u, v in zip(a.gyro, b.gyro)))))
+    assert max(abs(x - y) for x, y in zip(q, samples[-1].q)) < 2e-3
     level = raw_imu(synthetic_samples("noise off; rest for 0.1"))[0]
-    assert level.accel == pytest.approx((0.0, 0.0, 9.81))
+    assert level.accel == pytest.approx((0.0, 0.0, 9.81)) and level.gyro == (0.0, 0.0, 0.0)
 
 
 # ------------------------------------------------------------------ records and files
@@ -311,3 +311,42 @@ def test_the_regeneration_command_writes_both_recordings(tmp_path):
     assert out.returncode == 0, out.stderr
     for name in scripts:
         assert (tmp_path / f"{name}.jsonl").read_bytes() == (RECORDINGS / f"{name}.jsonl").read_bytes()
+
+
+# ------------------------------------------------------------------ raw IMU -> q (ArmbandAttitude)
+def test_armband_attitude_follows_roll_and_pitch_of_a_raw_imu_band():
+    from companion.armband import ArmbandAttitude
+    truth = synthetic_samples("rest for 1; tilt right 40 for 2; tilt forward 60 for 2; yaw 90 for 2; "
+                              "tilt back 30 for 2")
+    attitude = ArmbandAttitude()
+    filled = [attitude.fill(s) for s in raw_imu(truth)]
+    assert filled[0] is not None  # a still band aligns on its first sample
+    worst = max(max(abs(a - b) for a, b in zip(angles(f)[:2], angles(t)[:2])) for f, t in zip(filled, truth))
+    assert worst < 1.0
+    yaw_error = max(abs(math.remainder(math.radians(angles(f)[2] - angles(t)[2]), 2 * math.pi)) for f, t in
+                    zip(filled, truth))
+    assert math.degrees(yaw_error) < 1.0  # a bias-free gyro: the heading follows it
+
+
+def test_armband_attitude_heading_drifts_with_a_gyro_bias_but_tilt_holds():
+    from companion.armband import ArmbandAttitude
+    bias = (0.0, 0.0, 0.02)  # rad/s on the forearm's z
+    truth = synthetic_samples("noise off; rest for 20; tilt left 30 for 5")
+    raw = [ArmbandSample(s.t, None, tuple(g + b for g, b in zip(s.gyro, bias)), s.accel, s.emg, s.pose)
+           for s in raw_imu(truth)]
+    attitude = ArmbandAttitude()
+    filled = [attitude.fill(s) for s in raw]
+    assert angles(filled[999])[2] > 10.0  # 20 s at 0.02 rad/s: the heading is not observable
+    assert abs(angles(filled[999])[0]) < 0.5 and abs(angles(filled[999])[1]) < 0.5
+    assert angles(filled[1100])[0] == pytest.approx(-30.0, abs=1.0)
+
+
+def test_armband_attitude_waits_for_a_still_band_and_passes_q_through():
+    from companion.armband import ArmbandAttitude
+    attitude = ArmbandAttitude()
+    moving = ArmbandSample(t=0.0, gyro=(0.0, 2.0, 0.0), accel=(0.0, 0.0, 9.81))
+    assert attitude.fill(moving) is None
+    with_q = ArmbandSample(t=0.1, q=(1.0, 0.0, 0.0, 0.0))
+    assert attitude.fill(with_q) is with_q
+    still = ArmbandSample(t=0.2, gyro=(0.0, 0.0, 0.0), accel=(0.0, 9.81, 0.0))  # thumb side up: rolled right
+    assert angles(attitude.fill(still))[0] == pytest.approx(90.0, abs=1e-6)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import asyncio
 from pathlib import Path
 
+from companion.armband_link import ArmbandLink, open_armband_link
 from companion.control.base import VehicleModel
 from companion.local_frame import ORIGIN_FIXED, place_text
 from companion.mavlink_server import MavlinkServer
@@ -38,14 +39,15 @@ async def run_onboard(model: VehicleModel, bridge, links: list[str], sysid: int 
                       state_dir: str | Path | None = None, controller: str = "state_feedback",
                       estimator: str = "auto", origin=None, use_truth: bool = False,
                       duration: float | None = None, on_tick=None, announce=None,
-                      params: dict | None = None) -> dict:
+                      params: dict | None = None, armband: str | None = None) -> dict:
     """Fly until the bridge closes, `duration` seconds of firmware time pass, or cancellation.
     origin: (lat deg, lon deg, alt m) fixes the local frame's origin (NAV_ORIGIN_SRC 1); None: auto.
     announce(text): the start-up line and what the sensors decided (estimator, origin), for a console.
     params: {NAME: value} set as a ground station's PARAM_SET would (kept in the state directory).
+    armband: udpin:HOST:PORT where armband datagrams arrive (companion/armband_link.py); None: none.
     Returns a small summary (ticks, last time, mode)."""
     process = OnboardProcess(model, bridge, links, sysid, state_dir, controller, estimator, origin, use_truth,
-                             announce=announce)
+                             announce=announce, armband=armband)
     for name, value in (params or {}).items():
         process.server.params.set(name, value)
     await process.start()
@@ -58,8 +60,11 @@ class OnboardProcess:
 
     def __init__(self, model: VehicleModel, bridge, links: list[str], sysid: int = 1,
                  state_dir: str | Path | None = None, controller: str = "state_feedback",
-                 estimator: str = "auto", origin=None, use_truth: bool = False, modes=MODES, announce=None):
+                 estimator: str = "auto", origin=None, use_truth: bool = False, modes=MODES, announce=None,
+                 armband: str | None = None):
         self.bridge, self.use_truth, self.announce = bridge, use_truth, announce
+        self.armband_address = armband  # udpin:HOST:PORT of the armband datagrams, or None
+        self.armband: ArmbandLink | None = None
         self._build_args = (model, links, sysid, state_dir, controller, estimator, origin, modes)
         self.tick: OnboardTick | None = None
         self.restarts = 0
@@ -84,9 +89,14 @@ class OnboardProcess:
         return self.past_handler_errors + self.server.handler_errors
 
     async def start(self) -> None:
+        if self.armband_address is not None:  # first: a port in use fails before anything is started
+            self.armband = await open_armband_link(self.armband_address, lambda: self.vehicle)
         await self.server.start()  # the stored parameters are applied here
         if self.announce is not None:
             self.announce(self.startup_line())
+            if self.armband is not None:
+                host, port = self.armband.address
+                self.announce(f"armband: listening on udp {host}:{port} (quatstack armband --to udp:{host}:{port})")
         await self.bridge.start()
         self.tick = self._new_tick()
 
@@ -162,6 +172,8 @@ class OnboardProcess:
                     await self._restarting
                 except Exception:
                     pass
+            if self.armband is not None:
+                self.armband.close()
             await bridge.close()
             await self.server.close()
         return {"ticks": self.tick.ticks, "t": self.tick.t, "mode": self.vehicle.nav_mode,

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 
-from companion import contacts, failsafe, health, landing_detector, level_calibration, local_frame, mission_items
+from companion import armband, contacts, failsafe, health, landing_detector, level_calibration, local_frame, mission_items
 from companion.control.base import Reference, VehicleModel, VehicleState
 from companion.health import sensors_ok
 from companion.loops import PLANNER_LOOP_PARAM, POSITION_LOOP_PARAM
@@ -45,7 +45,7 @@ from companion.params import Param, ParamSet
 from companion.reports import ACCEPTED, CommandResult, Event, Severity
 
 _SHARED_PARAMS = (context.PARAMS + health.PARAMS + landing_detector.PARAMS + failsafe.PARAMS + mission_items.PARAMS
-                  + local_frame.PARAMS + contacts.PARAMS + level_calibration.PARAMS
+                  + local_frame.PARAMS + contacts.PARAMS + level_calibration.PARAMS + armband.ARMBAND_PARAMS
                   + [POSITION_LOOP_PARAM, PLANNER_LOOP_PARAM])
 
 

@@ -214,7 +214,8 @@ def cmd_up(args) -> int:
     try:
         launch = Launch(args.scenario, speed=args.speed, realtime=args.realtime, gcs_port=args.gcs_port,
                         api_base=args.api_port, sim_base=args.sim_port, state_root=args.state_dir,
-                        truth_dir=args.truth_log, cpus=args.cpus)
+                        truth_dir=args.truth_log, cpus=args.cpus, armband_base=args.armband_port,
+                        armband=not args.no_armband)
     except LaunchError as exc:  # a bad --cpus list
         print(f"quatstack up: error: --cpus: {exc}", file=sys.stderr)
         return 2
@@ -230,6 +231,10 @@ def cmd_up(args) -> int:
     for i, port in enumerate(launch.api_ports):
         print(f"  vehicle {i + 1}: simulator {launch.sim_addresses[i]}, offboard/API udp 127.0.0.1:{port} "
               f"(MAVSDK udpin://0.0.0.0:{port})")
+        if launch.armband_ports:
+            armband = launch.armband_ports[i]
+            print(f"    armband in: udp 127.0.0.1:{armband}  (quatstack armband --synthetic session "
+                  f"--to udp:127.0.0.1:{armband})")
     print(f"  logs: {launch.state_root} (sitl.log, companion-sysN.log)")
     print("Ctrl-C (or SIGTERM) stops everything.", flush=True)
     stop = []
@@ -303,7 +308,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "vehicle, with PX4 SITL's port conventions, and stay up until Ctrl-C.",
                         epilog="examples:\n  quatstack up demo_field              # then connect QGroundControl\n"
                                "  quatstack up demo_field --speed 1    # paced to real time (for people)\n"
-                               "  quatstack up demo_field --cpus 0     # every process pinned to CPU 0\n",
+                               "  quatstack up demo_field --cpus 0     # every process pinned to CPU 0\n"
+                               "  quatstack up demo_field --no-armband  # no armband socket (default: 14650 + i)\n",
                         formatter_class=argparse.RawDescriptionHelpFormatter)
     up.add_argument("scenario", metavar="SCENARIO", help="scenario TOML file or built-in name")
     timing = up.add_mutually_exclusive_group()
@@ -312,6 +318,10 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--gcs-port", type=int, default=14550, help="UDP port every vehicle sends to (default 14550)")
     up.add_argument("--api-port", type=int, default=14540, help="vehicle i sends to this + i (default 14540)")
     up.add_argument("--sim-port", type=int, default=4560, help="the simulator serves vehicle i on this + i")
+    up.add_argument("--armband-port", type=int, default=14650,
+                    help="companion i listens for armband datagrams on UDP 127.0.0.1 at this + i (default 14650; "
+                         "`quatstack armband --to udp:127.0.0.1:14650` sends them)")
+    up.add_argument("--no-armband", action="store_true", help="no armband socket on any companion")
     up.add_argument("--state-dir", default=None, help="parameters, missions, tlogs and logs per vehicle")
     up.add_argument("--truth-log", default=None, metavar="DIR", help="write ground truth CSVs here on exit")
     up.add_argument("--cpus", default="none", metavar="LIST",
@@ -330,10 +340,11 @@ def build_parser() -> argparse.ArgumentParser:
                       help="mission file (.plan or QGC WPL 110)")
     demo.set_defaults(func=cmd_demo)
 
-    from missions import campaign_cli, companion_cli, fc_emulator, gcs_cli
+    from missions import armband_cli, campaign_cli, companion_cli, fc_emulator, gcs_cli
     from sitl import cli as sitl_cli
     sitl_cli.add_parser(sub)
     companion_cli.add_parser(sub)
+    armband_cli.add_parser(sub)
     gcs_cli.add_parser(sub)
     fc_emulator.add_parser(sub)
     campaign_cli.add_parser(sub)

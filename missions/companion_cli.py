@@ -24,12 +24,13 @@ EPILOG = """\
 examples:
   quatstack sitl demo_field &                              # the simulator on tcp:127.0.0.1:4560
   quatstack companion --airframe thesis_quad --bridge sitl --fc tcp:127.0.0.1:4560 \\
-      --gcs udpout:127.0.0.1:14550 --gcs udpout:127.0.0.1:14540
+      --gcs udpout:127.0.0.1:14550 --gcs udpout:127.0.0.1:14540 --armband udpin:127.0.0.1:14650
   quatstack gcs arm && quatstack gcs takeoff 2 && quatstack gcs land
 
 Connection strings use pymavlink's grammar: udpin:HOST:PORT, udpout:HOST:PORT, udpbcast:HOST:PORT,
 tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyAMA0:921600 (default baud 115200); --bridge sitl takes
-tcp:, udpin: or udpout:. Parameters and the stored mission persist in --state-dir;
+tcp:, udpin: or udpout:; --armband takes udpin: (`quatstack armband --to udp:127.0.0.1:14650`
+sends to it). Parameters and the stored mission persist in --state-dir;
 every flight writes a .tlog there. The MAVLink interface: docs/mavlink.md.
 """
 
@@ -65,6 +66,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--param", action="append", type=param_assignment, metavar="NAME=VALUE", default=[],
                    help="set a parameter at start, as a ground station's PARAM_SET would (repeatable; "
                         "kept in --state-dir); `quatstack params` lists them")
+    p.add_argument("--armband", default=None, metavar="udpin:HOST:PORT",
+                   help="listen for armband samples here, one JSON record per UDP datagram (docs/GESTURES.md; "
+                        "`quatstack armband` sends them); default: no armband")
     p.add_argument("--duration", type=positive_float, default=None, metavar="S",
                    help="stop after S seconds of firmware time")
     p.set_defaults(func=run)
@@ -72,6 +76,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
+    from companion.armband_link import ArmbandLinkError, armband_address
     from companion.control import CONTROLLER_NAMES
     from firmware_bridge import BridgeError, make_bridge
     from missions.runner import vehicle_model
@@ -81,7 +86,9 @@ def run(args) -> int:
     try:
         if args.origin is not None:
             check_origin(args.origin)
-    except argparse.ArgumentTypeError as exc:
+        if args.armband is not None:
+            armband_address(args.armband)
+    except (argparse.ArgumentTypeError, ArmbandLinkError) as exc:
         print(f"quatstack companion: error: {exc}", file=sys.stderr)
         return 2
     if args.controller not in CONTROLLER_NAMES:
@@ -118,8 +125,9 @@ def run(args) -> int:
         summary = run(_until_terminated(run_onboard(
             vehicle_model(airframe), bridge, links, sysid=args.sysid, state_dir=state_dir,
             controller=args.controller, estimator=args.estimator, origin=origin, use_truth=args.truth,
-            duration=args.duration, params=dict(args.param), announce=lambda text: print(f"companion sys{args.sysid}: {text}", flush=True))))
-    except (BridgeError, LinkError) as exc:
+            duration=args.duration, params=dict(args.param), armband=args.armband,
+            announce=lambda text: print(f"companion sys{args.sysid}: {text}", flush=True))))
+    except (BridgeError, LinkError, ArmbandLinkError) as exc:
         print(f"quatstack companion: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -5,7 +5,9 @@
 
 Ports follow PX4 SITL: every vehicle sends to one ground-station port (default UDP 14550, told
 apart by system id, as QGroundControl expects) and vehicle i to an offboard/API port 14540 + i;
-the simulator serves vehicle i on TCP 4560 + i. `base=0` picks free ports instead (tests, demo).
+the simulator serves vehicle i on TCP 4560 + i; companion i listens for armband datagrams on
+UDP 127.0.0.1:14650 + i (`armband=False`: no armband socket). A base of 0 / None picks free
+ports instead (tests, demo).
 Children are started with this Python; stopping (or a crash of any child) stops them all.
 
 Logs: each child writes to its own file in the state directory (sitl.log, companion-sysN.log),
@@ -103,7 +105,7 @@ class Launch:
                  gcs_port: int | None = 14550, api_base: int | None = 14540, sim_base: int = 4560,
                  state_root: str | Path | None = None, truth_dir: str | Path | None = None,
                  extra_links: list[str] = (), quiet: bool = True, duration: float | None = None,
-                 cpus=None, sim_cpus=None):
+                 cpus=None, sim_cpus=None, armband_base: int | None = 14650, armband: bool = True):
         self.path = resolve_scenario_path(scenario)
         self.scenario = load_scenario(self.path)  # fail early, with the loader's one-line errors
         self.speed, self.realtime = speed, realtime
@@ -112,6 +114,8 @@ class Launch:
         self.gcs_port = gcs_port if gcs_port else free_udp_port()
         n = len(self.scenario.vehicles)
         self.api_ports = [(api_base + i) if api_base else free_udp_port() for i in range(n)]
+        self.armband_ports = ([(armband_base + i) if armband_base else free_udp_port() for i in range(n)]
+                              if armband else [])  # UDP, companion i listens for armband datagrams
         self.sim_base = sim_base
         self.state_root = Path(state_root) if state_root else Path.home() / ".local" / "state" / "quatstack"
         self.truth_dir = Path(truth_dir) if truth_dir else None
@@ -187,6 +191,8 @@ class Launch:
                     "--state-dir", str(self.state_root / f"sys{sysid}")]
             for name, value in (spec.params or {}).items():
                 args += ["--param", f"{name}={value!r}"]  # the scenario's [vehicles.params]
+            if self.armband_ports:
+                args += ["--armband", f"udpin:127.0.0.1:{self.armband_ports[i]}"]
             if spec.mocap is None and spec.estimator != "ins":
                 args.append("--truth")  # no motion capture: fly on ground truth (ins flies on its sensors)
             for link in links:

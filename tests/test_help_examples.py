@@ -4,7 +4,7 @@ The examples are collected from the parsers themselves (the `examples:` block of
 so a new example without a run here fails `test_every_help_example_is_run`.  They run as real
 processes in a scratch directory that holds the files they name (mission.plan, my.toml,
 my_fleet.toml, and missions/ for the paths into the repository), with HOME there too (state
-directories), and with the well-known ports (4560, 14540, 14550, 14580) moved to free ones,
+directories), and with the well-known ports (4560, 14540, 14550, 14580, 14650) moved to free ones,
 explicit or implied by a default, so that tests running beside each other do not meet.
 A command that serves until stopped (sitl, companion, fc-emulator, up) is started, waited for
 until it says it is ready, and stopped at the end with Ctrl-C (SIGINT), as a user stops it.
@@ -31,7 +31,7 @@ from missions.launcher import Launch
 from missions.mission_files import read_mission
 
 ROOT = Path(__file__).resolve().parents[1]
-WELL_KNOWN_PORTS = (4560, 14540, 14550, 14580)
+WELL_KNOWN_PORTS = (4560, 14540, 14550, 14580, 14650)
 READY = {"sitl": "ready", "companion": "companion sys", "fc-emulator": "ready", "up": "stops everything"}
 SERVES = set(READY)  # commands that run until stopped
 
@@ -74,7 +74,8 @@ class Shell:
 
     def __init__(self, scratch: Path):
         self.dir = scratch
-        self.ports = {4560: free_port(socket.SOCK_STREAM), 14540: free_port(), 14550: free_port(), 14580: free_port()}
+        self.ports = {4560: free_port(socket.SOCK_STREAM), 14540: free_port(), 14550: free_port(), 14580: free_port(),
+                      14650: free_port()}
         self.env = {**os.environ, "HOME": str(scratch), "PYTHONUNBUFFERED": "1"}
         self.servers: list[tuple[str, subprocess.Popen, Path]] = []
         self.words: dict[str, str] = {}  # placeholders in examples (PORT) -> what a server printed
@@ -91,7 +92,8 @@ class Shell:
             "sitl": [("--base-port", str(p[4560]))],
             "companion": [("--fc", f"tcp:127.0.0.1:{p[4560]}"), ("--gcs", f"udpout:127.0.0.1:{p[14550]}")],
             "fc-emulator": [("--sim", f"tcp:127.0.0.1:{p[4560]}")],
-            "up": [("--gcs-port", str(p[14550])), ("--api-port", str(p[14540])), ("--sim-port", str(p[4560]))],
+            "up": [("--gcs-port", str(p[14550])), ("--api-port", str(p[14540])), ("--sim-port", str(p[4560])),
+                   ("--armband-port", str(p[14650]))],
             "gcs": [("--connect", f"udpin:127.0.0.1:{p[14550]}")],
         }.get(sub, [])
         extra = [item for option, value in implied if option not in words for item in (option, value)]
@@ -175,7 +177,7 @@ EXAMPLES = help_examples()
 
 def test_every_help_example_is_run():
     assert set(EXAMPLES) == {"quatstack run", "quatstack up", "quatstack sitl", "quatstack companion",
-                             "quatstack gcs", "quatstack fc-emulator", "quatstack campaign"}
+                             "quatstack gcs", "quatstack fc-emulator", "quatstack campaign", "quatstack armband"}
     for examples in EXAMPLES.values():  # and each parses, so a renamed option is caught here too
         for line in examples:
             for command in line.split(" && "):
@@ -204,6 +206,27 @@ def test_campaign_examples(shell, line):
 def test_serving_examples_start_and_stop_cleanly(shell, line):
     shell.run(line)
     assert len(shell.servers) == 1
+
+
+@pytest.mark.parametrize("line", EXAMPLES["quatstack armband"])
+def test_armband_examples_send_or_record(shell, line):
+    from companion.armband import decode_datagram, load_samples
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as listener:  # where the examples send
+        listener.bind(("127.0.0.1", shell.ports[14650]))
+        listener.setblocking(False)
+        shell.run(line)
+        received = []
+        while True:
+            try:
+                received.append(decode_datagram(listener.recv(65536)))
+            except BlockingIOError:
+                break
+    words = shlex.split(line)
+    if "--record" in words:
+        assert not received and len(load_samples(shell.dir / words[words.index("--record") + 1])) > 100
+    else:
+        assert len(received) > 50 and [s.t for s in received] == sorted(s.t for s in received)
+        assert all((s.q is None) == ("--raw-imu" in words) for s in received)
 
 
 def test_companion_examples_fly_as_one_session(shell):

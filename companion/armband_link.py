@@ -22,6 +22,7 @@ the one fed.
 from __future__ import annotations
 
 import asyncio
+import socket
 
 from companion.armband import STREAM, ArmbandAttitude, decode_datagram
 from companion.reports import Severity
@@ -103,9 +104,12 @@ async def open_armband_link(address: str, vehicle) -> ArmbandLink:
     """Listen for armband datagrams on `address` (udpin:HOST:PORT, port 0: any free port) and feed
     `vehicle` (a Vehicle, or a callable returning the current one)."""
     host, port = armband_address(address)
-    loop = asyncio.get_running_loop()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        _, link = await loop.create_datagram_endpoint(lambda: ArmbandLink(vehicle), local_addr=(host, port))
-    except OSError as exc:
-        raise ArmbandLinkError(f"--armband {address}: cannot listen: {exc.strerror or exc}") from None
+        sock.bind((host, port))
+    except OSError as exc:  # bound here, not by asyncio, for the system's own reason ("Address already in use")
+        sock.close()
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else exc
+        raise ArmbandLinkError(f"--armband {address}: cannot listen: {reason}") from None
+    _, link = await asyncio.get_running_loop().create_datagram_endpoint(lambda: ArmbandLink(vehicle), sock=sock)
     return link

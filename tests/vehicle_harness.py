@@ -13,6 +13,7 @@ Sensors come from the simulated world: IMU every tick, motion capture (the estim
 `mocap_rate` (None: none, the estimator `auto`), GPS at 10 Hz (for GPS_RAW_INT and the GPS health
 bit). `fixed_origin=False` starts the process without an origin (no --origin: auto). `bridge.deliver_mocap = False`
 cuts the motion capture (the position-loss failsafe); `truth_log` keeps (t, position) of every tick.
+`armband="udpin:127.0.0.1:0"` opens the process's armband socket (h.process.armband.address).
 This is a helper module for the tests, not a test.
 """
 
@@ -45,8 +46,9 @@ class Harness:
     def __init__(self, state_dir: str | Path, links: list[str] | None = None, controller: str = "state_feedback",
                  airframe: str = "thesis_quad", params: dict | None = None, speed: float | None = None,
                  sysid: int = 1, mocap_rate: float | None = 100.0, gps: bool = True, start_position=(0.0, 0.0, 0.0),
-                 modes=MODES, fixed_origin: bool = True):
+                 modes=MODES, fixed_origin: bool = True, armband: str | None = None):
         self.state_dir = Path(state_dir)
+        self.armband = armband  # udpin:HOST:PORT of the process's armband socket (None: none)
         self.links = links or ["udpin:127.0.0.1:0"]
         self.controller, self.airframe, self.params = controller, airframe, dict(params or {})
         self.speed, self.sysid, self.mocap_rate, self.gps = speed, sysid, mocap_rate, gps
@@ -141,7 +143,8 @@ class Harness:
         self.process = OnboardProcess(vehicle_model(vs.airframe), self.bridge, self.links, sysid=self.sysid,
                                       state_dir=self.state_dir, controller=vs.controller,
                                       estimator=vs.estimator if self.mocap_rate is not None else "auto",
-                                      origin=ORIGIN if self.fixed_origin else None, modes=self.modes)
+                                      origin=ORIGIN if self.fixed_origin else None, modes=self.modes,
+                                      armband=self.armband)
 
     async def _main(self) -> None:
         self.loop = asyncio.get_running_loop()

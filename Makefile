@@ -4,7 +4,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: demo test bench toss clean setup
+.PHONY: demo test bench toss gestures clean setup
 
 setup: $(STAMP)
 
@@ -35,6 +35,10 @@ TRIALS ?= 1000
 toss: $(STAMP)
 	$(VENV)/bin/python bench/toss_feasibility.py --n 10000
 	$(VENV)/bin/python bench/toss_campaign.py --trials $(TRIALS) --out $(OUT)/toss
+
+# The GESTURE figures of docs/GESTURES.md (docs/gestures/*.png), from lockstep SITL flights.
+gestures: $(STAMP)
+	$(VENV)/bin/python bench/gestures.py --out docs/gestures
 
 clean:
 	rm -rf $(VENV) $(OUT) *.egg-info build sitl/_quadrotor_step.*.so

@@ -259,3 +259,15 @@ def test_user_1_from_a_ground_station_flies_the_loops():
     assert count_loops(attitude(log, after)) == 2 and log["tm_GST_DONE"][-1] == 2
     assert altitude_loss(log, 5.0, 16.0) <= LOSS_BOUND[2]
     assert abs(log["p_x"][-1]) < 0.3 and abs(log["p_z"][-1] - 4.0) < 0.3
+
+
+def test_the_thesis_style_figures_draw_from_a_gesture_log(tmp_path):
+    from missions import gesture_plots as plots
+    _, log = fly(UNLOCK + "; tilt forward 45 for 2; grip for 1; double_tap; up_down_up; rest for 3", 11.0)
+    figure = plots.angle_figure(log, "pitch", 15.0, 60.0)
+    levels = sorted({round(float(line.get_ydata()[0]), 6) for line in figure.axes[0].lines[3:]})
+    assert levels == [-60.0, -15.0, 15.0, 60.0]  # the saturation and the cut-off, both signs
+    figures = {"pitch": figure, "yaw": plots.yaw_figure(log), "lock": plots.lock_figure(log),
+               "emg": plots.emg_figure(log, 300.0), "loops": plots.loops_figure(log, 20.0)}
+    for name, fig in figures.items():
+        assert plots.save(fig, tmp_path / f"{name}.png").stat().st_size > 10_000

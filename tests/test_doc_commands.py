@@ -175,6 +175,7 @@ BENCH = {
         "--trials 1 --airframes crazyflie --duration 2.5 --workers 1 --out {tmp} --doc {tmp}/TOSS.md "
         "--figures {tmp}/figures",
     ".venv/bin/python bench/campaign.py": "--trials 2 --repeat 1",
+    ".venv/bin/python bench/gestures.py --out docs/gestures": "--out {tmp}",
 }
 # what each benchmark's table starts with (its header line)
 BENCH_TABLE = {
@@ -182,7 +183,7 @@ BENCH_TABLE = {
     "kalman_cost.py": "filterpy µs", "controllers.py": "wrote", "onboard_tick.py": "µs per frame",
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
     "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
-    "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)",
+    "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)", "gestures.py": "session: reference pitch",
 }
 
 # Commands that run to their end, as written, in the scratch directory (test_finishing_commands).
@@ -220,6 +221,7 @@ CANNOT_RUN = {
     "make test": "it is the whole suite, this file included (6-10 min); test_make_targets checks the target",
     "make toss": "the full toss campaign (8000 trials, hours); its two benches run reduced in BENCH",
     "make setup": "it rebuilds the .venv the tests run from; test_make_targets checks the target",
+    "make gestures": "it rewrites docs/gestures/*.png in the checkout; its bench runs in BENCH into a scratch dir",
     "pip install -e '.[dev]'": "make setup's install (above)",
     "pip install -e .": "make setup's install (above)",
     "python setup.py build_ext --inplace": "rebuilds the C step the running tests have loaded; "

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 
-from companion.control.base import Reference, VehicleModel, VehicleState
+from companion.control.base import Reference, Vec3, VehicleModel, VehicleState
 from companion.control.common import G
 from companion.params import Param, ParamSet
 from companion.quat import mul
@@ -48,15 +48,14 @@ PIROUETTE_PARAMS = [
           "used to spin up and down (chosen)", min=0.05, max=1.0),
     Param("PIR_LAG_MULT", 5.0, "", "acceleration ramps last at least this many motor time constants "
           "(chosen), so the rotors can follow the torque", min=0.0, max=50.0),
-    Param("PIR_THR_MAX", 0.85, "", "thrust when upright, share of full thrust n f_max (chosen)", min=0.1, max=1.0),
+    Param("PIR_THR_MAX", 0.85, "", "largest planned thrust, share of full thrust n f_max: upright in the loops, "
+          "climbing before them, braking after (chosen: the rest is the feedback's)", min=0.1, max=1.0),
     Param("PIR_THR_MIN", 0.25, "", "thrust floor while the thrust points down, share of hover thrust "
           "(chosen; the torque need may raise it)", min=0.0, max=2.0),
     Param("PIR_TRQ_MARGIN", 1.5, "", "collective kept for the pitch torque: this many times the "
           "least that makes the feed-forward torque J_y theta'' (chosen)", min=1.0, max=5.0),
     Param("PIR_CLIMB_GAIN", 1.0, "", "climb speed before the loops, share of half the vertical speed "
           "the loops spend (1: they end at about their starting height; 0: no climb)", min=0.0, max=2.0),
-    Param("PIR_BRAKE_ACC", 0.6, "", "peak deceleration after the loops, share of the thrust margin "
-          "n f_max / m - g (chosen)", min=0.05, max=1.0),
     Param("PIR_RET_ACC", 1.0, "m/s^2", "peak acceleration of the move back to the starting point "
           "(chosen)", min=0.05, max=20.0),
     Param("PIR_DIR", 1, "", "1: nose down first (positive pitch about body y); -1: nose up first",
@@ -65,8 +64,8 @@ PIROUETTE_PARAMS = [
 
 MAX_LOOPS = 3
 _GRID = 0.001  # s, step of the tabulated loop profile
+_PREDICT_DT = 0.002  # s, step of the predicted loop path
 _MIN_RAMP = 0.05  # s, shortest acceleration ramp whatever the motor lag
-_MIN_BRAKE = 0.3  # s
 _MIN_RETURN = 1.0  # s
 _ZERO = (0.0, 0.0, 0.0)
 
@@ -152,6 +151,59 @@ class LoopProfile:
         return (th[i] + f * (th[i + 1] - th[i]), w[i] + f * (w[i + 1] - w[i]), a[i] + f * (a[i + 1] - a[i]))
 
 
+class SpeedChange:
+    """A smooth change of speed by `dv` (> 0, m/s) along a line: the acceleration rises as
+    (1 - cos) over `ramp` to `acc`, is held, and (fall=True) comes back down the same way; a
+    lower peak when the ramps alone would overshoot dv.  `at(s)` -> (distance, speed, accel)."""
+
+    def __init__(self, dv: float, acc: float, ramp: float, fall: bool):
+        self.fall = fall
+        ramps = ramp if fall else 0.5 * ramp  # speed gained on the ramps per unit of acc
+        if dv <= 0.0 or acc <= 0.0:
+            self.acc, self.ramp, self.hold, self.duration = 0.0, 0.0, 0.0, 0.0
+            return
+        if acc * ramps > dv:
+            acc = dv / ramps
+        self.acc, self.ramp = acc, ramp
+        self.hold = (dv - acc * ramps) / acc
+        self.duration = (2.0 if fall else 1.0) * ramp + self.hold
+
+    def at(self, s: float) -> tuple[float, float, float]:
+        A, r = self.acc, self.ramp
+        if s <= 0.0 or A == 0.0:
+            return 0.0, 0.0, 0.0
+        k = math.pi / r if r > 0.0 else 0.0
+        if s < r:  # a = A (1 - cos(k s)) / 2
+            return (0.5 * A * (0.5 * s * s - (1.0 - math.cos(k * s)) / (k * k)),
+                    0.5 * A * (s - math.sin(k * s) / k), A * _smooth(s / r))
+        x = 0.5 * A * (0.5 * r * r - 2.0 / (k * k)) if r > 0.0 else 0.0
+        v = 0.5 * A * r
+        u = min(s - r, self.hold)
+        x, v = x + v * u + 0.5 * A * u * u, v + A * u
+        if not self.fall or s < r + self.hold:
+            extra = s - r - self.hold  # past the end (no fall): coast at the final speed
+            return (x + v * extra, v, 0.0) if extra > 0.0 else (x, v, A)
+        u = min(s - r - self.hold, r)  # a = A (1 + cos(k u)) / 2
+        x = x + v * u + 0.5 * A * (0.5 * u * u + (1.0 - math.cos(k * u)) / (k * k))
+        v = v + 0.5 * A * (u + math.sin(k * u) / k)
+        extra = s - self.duration
+        if extra > 0.0:
+            return x + v * extra, v, 0.0
+        return x, v, 0.5 * A * (1.0 + math.cos(k * u))
+
+
+def _along(d: Vec3, thrust_per_mass: float) -> float:
+    """The largest acceleration A along unit d with |A d + g e_z| = thrust_per_mass (0: none)."""
+    dz = d[2]
+    root = G * G * dz * dz - G * G + thrust_per_mass * thrust_per_mass
+    return max(0.0, -G * dz + math.sqrt(root)) if root >= 0.0 else 0.0
+
+
+def _unit(v):
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    return (0.0, 0.0, 0.0) if n == 0.0 else (v[0] / n, v[1] / n, v[2] / n), n
+
+
 class Pirouette:
     """`loops` pitch loops started at t0 from `state`, front along `heading` (rad, thesis frame)."""
 
@@ -163,119 +215,104 @@ class Pirouette:
         self.model, self.loops, self.t0 = model, loops, t0
         self.start = tuple(state.p)
         m, n, f_max = model.mass, len(model.rotors), model.max_rotor_thrust
-        self.hover_thrust = m * G
-        full = n * f_max
-        if full <= self.hover_thrust:
-            raise ValueError(f"the airframe cannot hover (full thrust {full:.3g} N, weight {self.hover_thrust:.3g} N)")
+        self.hover_thrust, self.full_thrust = m * G, n * f_max
+        if self.full_thrust <= self.hover_thrust:
+            raise ValueError(f"the airframe cannot hover (full thrust {self.full_thrust:.3g} N, "
+                             f"weight {self.hover_thrust:.3g} N)")
         self.lever, peak = pitch_authority(model)
         self.direction = -1.0 if p["PIR_DIR"] < 0 else 1.0
-        ramp = max(_MIN_RAMP, p["PIR_LAG_MULT"] * model.motor_time_constant)
+        self.ramp = max(_MIN_RAMP, p["PIR_LAG_MULT"] * model.motor_time_constant)
         self.profile = LoopProfile(2.0 * math.pi * loops, p["PIR_ACC_FRAC"] * peak,
-                                   math.radians(p["PIR_RATE_MAX"]), ramp)
-        self.thr_hi = p["PIR_THR_MAX"] * full
+                                   math.radians(p["PIR_RATE_MAX"]), self.ramp)
+        self.thr_hi = p["PIR_THR_MAX"] * self.full_thrust
         self.thr_floor = min(p["PIR_THR_MIN"] * self.hover_thrust, self.thr_hi)
         self.trq_margin = p["PIR_TRQ_MARGIN"]
-        self.full_thrust = full
+        self.return_acc = p["PIR_RET_ACC"]
         # q_z with the sign nearest the vehicle's attitude, so the reference starts where it is
         self.q_z = make_continuous(yaw_quaternion(heading), tuple(state.q))
         self.final_q_yaw = self.q_z if loops % 2 == 0 else tuple(-c for c in self.q_z)
-        # vertical speed the loops spend (flown as scheduled, the motors lagging), banked by the climb
-        dv, self._drift = self._predict_loop()
-        self.climb_speed = p["PIR_CLIMB_GAIN"] * max(0.0, -dv[2]) / 2.0
-        self._plan_climb(ramp)
-        self.brake_acc = p["PIR_BRAKE_ACC"] * (full / m - G)
-        self.return_acc = p["PIR_RET_ACC"]
-        self.loop_start = t0 + self.climb_time
+        w, _, _, z = self.q_z
+        self.forward = (w * w - z * z, 2.0 * w * z, 0.0)  # rotate(q_z, e_x)
+        # the loops change the velocity by dv (in the loop plane: forward, up); the climb banks
+        # -dv / 2, so they end with +dv / 2: as fast down as they began up, at about the same height
+        self._table = self._predict_loop()
+        dv_f, dv_z = self._table[-1][2:]
+        k = -0.5 * p["PIR_CLIMB_GAIN"]
+        fx, fy, _ = self.forward
+        self.bank = (k * dv_f * fx, k * dv_f * fy, k * dv_z)
+        direction, speed = _unit(self.bank)
+        self._climb_dir = direction
+        self.climb = SpeedChange(speed, _along(direction, self.thr_hi / m), self.ramp, fall=False)
+        self.loop_start = t0 + self.climb.duration
         self.loop_end = self.loop_start + self.profile.duration
-        self._exit = None  # (t, p, v) measured at the loop's end; the recovery is planned from it
-        self._brake_time = self._return_time = 0.0
+        d, _, _ = self.climb.at(self.climb.duration)
+        self.entry = tuple(a + d * b for a, b in zip(self.start, direction))
+        self._exit = None  # (t, p, v) measured at the loops' end: the recovery is planned from it
+        self.brake = None
+        self._brake_dir = _ZERO
         self._stop = self.start
+        self._return_time = 0.0
 
     # ------------------------------------------------------------------ planning
 
     def loop_thrust(self, theta: float, accel: float) -> float:
-        """Thrust of the loop at pitch angle theta with pitch acceleration accel (N)."""
-        c = math.cos(theta)
-        thrust = self.thr_floor + (self.thr_hi - self.thr_floor) * max(0.0, c)
-        need = self.trq_margin * self.model.inertia[1] * abs(accel) / self.lever  # rotors of a side >= 0
+        """Thrust of the loop at pitch angle theta with pitch acceleration accel (N): upright thrust
+        falling as cos(theta) to the floor, never below what the feed-forward torque needs (the
+        rotors of one side at >= 0) nor above what leaves that torque room under full thrust."""
+        thrust = self.thr_floor + (self.thr_hi - self.thr_floor) * max(0.0, math.cos(theta))
+        need = self.trq_margin * self.model.inertia[1] * abs(accel) / self.lever
         return min(max(thrust, need), max(need, self.full_thrust - need))
 
-    def _predict_loop(self):
-        """Velocity change over the loops (inertial, m/s) and the position offset from the
-        ballistic start, flown as scheduled with the motors' first-order lag; no drag."""
+    def _predict_loop(self) -> list:
+        """(forward, up, v_forward, v_up) every _PREDICT_DT s of the loops flown as scheduled from
+        rest, the motors lagging (first order), no drag: what the loops do to the velocity."""
         m, tau = self.model.mass, self.model.motor_time_constant
-        vx = vz = x = z = 0.0
+        k = _PREDICT_DT / (tau + _PREDICT_DT)
+        x = z = vx = vz = 0.0
         thrust = self.thr_hi
-        s, dt = 0.0, 0.002
-        table = []
-        while s < self.profile.duration:
-            theta, _, accel = self.profile.at(s)
-            target = self.loop_thrust(theta, accel)
-            thrust += (target - thrust) * (dt / (tau + dt)) if tau > 0.0 else target - thrust
+        table = [(0.0, 0.0, 0.0, 0.0)]
+        steps = int(math.ceil(self.profile.duration / _PREDICT_DT))
+        for i in range(steps):
+            theta, _, accel = self.profile.at((i + 0.5) * _PREDICT_DT)
+            thrust += (self.loop_thrust(theta, accel) - thrust) * k
             th = self.direction * theta
-            ax, az = thrust * math.sin(th) / m, thrust * math.cos(th) / m - G
-            vx, vz = vx + ax * dt, vz + az * dt
-            x, z = x + vx * dt, z + vz * dt
+            vx1 = vx + thrust * math.sin(th) / m * _PREDICT_DT
+            vz1 = vz + (thrust * math.cos(th) / m - G) * _PREDICT_DT
+            x, z = x + 0.5 * (vx + vx1) * _PREDICT_DT, z + 0.5 * (vz + vz1) * _PREDICT_DT
+            vx, vz = vx1, vz1
             table.append((x, z, vx, vz))
-            s += dt
-        return (vx, 0.0, vz), table
-
-    def _plan_climb(self, ramp: float) -> None:
-        """Climb acceleration: rises smoothly over `ramp` to a_c = thr_hi / m - g, held until the
-        climb speed is reached (lower a_c when the ramp alone would overshoot it)."""
-        a_c = self.thr_hi / self.model.mass - G
-        v = self.climb_speed
-        if v <= 0.0 or a_c <= 0.0:
-            self.climb_acc, self.climb_ramp, self.climb_hold, self.climb_time = 0.0, 0.0, 0.0, 0.0
-            self.climb_speed = 0.0
-            return
-        if a_c * ramp / 2.0 > v:
-            a_c = 2.0 * v / ramp
-        self.climb_acc, self.climb_ramp = a_c, ramp
-        self.climb_hold = (v - a_c * ramp / 2.0) / a_c
-        self.climb_time = ramp + self.climb_hold
-
-    def _climb(self, s: float):
-        """(height, speed, acceleration) s into the climb."""
-        a, r = self.climb_acc, self.climb_ramp
-        if s <= 0.0 or a == 0.0:
-            return 0.0, 0.0, 0.0
-        s = min(s, self.climb_time)
-        if s < r:  # a(s) = a (1 - cos(pi s / r)) / 2
-            k = math.pi / r
-            v = 0.5 * a * (s - math.sin(k * s) / k)
-            h = 0.5 * a * (s * s / 2.0 - (1.0 - math.cos(k * s)) / (k * k))
-            return h, v, a * _smooth(s / r)
-        h_r, v_r = 0.5 * a * (r * r / 2.0 - 2.0 / (math.pi / r) ** 2), 0.5 * a * r
-        d = s - r
-        return h_r + v_r * d + 0.5 * a * d * d, v_r + a * d, a
+        return table
 
     def _plan_recovery(self, t: float, state: VehicleState | None) -> None:
-        if state is None:  # no estimate given: the predicted exit state
-            h, v, _ = self._climb(self.climb_time)
-            x, z, vx, vz = self._drift[-1] if self._drift else (0.0, 0.0, 0.0, 0.0)
-            c, s_ = self._forward()
-            p = (self.start[0] + c * x, self.start[1] + s_ * x, self.start[2] + h + v * self.profile.duration + z)
-            vel = (c * vx, s_ * vx, v + vz)
+        """Brake from the state at the loops' end (the predicted one without an estimate) along
+        its velocity, as hard as PIR_THR_MAX allows, then return to the start."""
+        if state is None:
+            p, v = self._loop_path(self.profile.duration)
         else:
-            p, vel = tuple(state.p), tuple(state.v)
-        self._exit = (t, p, vel)
-        speed = math.sqrt(sum(c * c for c in vel))
-        self._brake_time = max(_MIN_BRAKE, 1.5 * speed / self.brake_acc)  # peak of the smooth brake: 1.5 v / T
-        T = self._brake_time
-        # p(u) = p_e + v_e T (u - u^3 + u^4 / 2) for v(u) = v_e (1 - S(u)), S = 3u^2 - 2u^3: distance v_e T / 2
-        self._stop = tuple(pe + 0.5 * ve * T for pe, ve in zip(p, vel))
-        d = math.sqrt(sum((a - b) ** 2 for a, b in zip(self._stop, self.start)))
-        self._return_time = max(_MIN_RETURN, math.sqrt(5.7735 * d / self.return_acc))  # quintic peak 5.77 d / T^2
+            p, v = tuple(state.p), tuple(state.v)
+        self._exit = (t, p, v)
+        back, speed = _unit(tuple(-c for c in v))
+        self._brake_dir = back
+        self.brake = SpeedChange(speed, _along(back, self.thr_hi / self.model.mass), self.ramp, fall=True)
+        d, _, _ = self.brake.at(self.brake.duration)
+        self._stop = tuple(pe + ve * self.brake.duration + d * b for pe, ve, b in zip(p, v, back))
+        dist = math.sqrt(sum((a - b) ** 2 for a, b in zip(self._stop, self.start)))
+        self._return_time = max(_MIN_RETURN, math.sqrt(5.7735 * dist / self.return_acc))  # quintic: 5.77 d / T^2
 
-    def _forward(self):
-        """Unit heading in the horizontal plane (cos psi, sin psi) of q_z."""
-        w, _, _, z = self.q_z
-        return w * w - z * z, 2.0 * w * z
+    def _loop_path(self, s: float):
+        """Predicted position and velocity s into the loops."""
+        i = min(len(self._table) - 1, max(0, int(round(s / _PREDICT_DT))))
+        x, z, vx, vz = self._table[i]
+        fx, fy, _ = self.forward
+        b = self.bank
+        e = self.entry
+        return ((e[0] + b[0] * s + fx * x, e[1] + b[1] * s + fy * x, e[2] + b[2] * s + z),
+                (b[0] + fx * vx, b[1] + fy * vx, b[2] + vz))
 
     # ------------------------------------------------------------------ sampling
 
     def phase(self, t: float) -> str:
+        """climb, loop, brake, return or hover (done)."""
         if t < self.loop_start:
             return "climb"
         if t < self.loop_end:
@@ -283,42 +320,41 @@ class Pirouette:
         if self._exit is None:
             return "brake"
         s = t - self._exit[0]
-        if s < self._brake_time:
+        if s < self.brake.duration:
             return "brake"
-        if s < self._brake_time + self._return_time:
+        if s < self.brake.duration + self._return_time:
             return "return"
         return "hover"
 
     def done(self, t: float) -> bool:
-        """The loops are flown and the vehicle is back over the starting point (in the reference)."""
+        """The loops are flown and the reference is back at the starting point."""
         return self.phase(t) == "hover"
 
     def sample(self, t: float, state: VehicleState | None = None) -> Reference:
         if t < self.loop_start:
-            h, v, a = self._climb(t - self.t0)
-            x, y, z = self.start
-            return Reference((x, y, z + h), (0.0, 0.0, v), (0.0, 0.0, a), self.q_z)
+            d, v, a = self.climb.at(t - self.t0)
+            u = self._climb_dir
+            return Reference(tuple(p + d * c for p, c in zip(self.start, u)), tuple(v * c for c in u),
+                             tuple(a * c for c in u), self.q_z)
         if t < self.loop_end:
             return self._loop_reference(t - self.loop_start)
         if self._exit is None:
             self._plan_recovery(t, state)
-        s = t - self._exit[0]
         q_yaw = self.final_q_yaw
-        if s < self._brake_time:
-            T = self._brake_time
-            u = s / T
-            _, pe, ve = self._exit
-            dist, keep = T * (u - u ** 3 + 0.5 * u ** 4), 1.0 - (3.0 * u * u - 2.0 * u ** 3)
-            dec = -(6.0 * u - 6.0 * u * u) / T
-            return Reference(tuple(a + b * dist for a, b in zip(pe, ve)), tuple(b * keep for b in ve),
-                             tuple(b * dec for b in ve), q_yaw)
-        s -= self._brake_time
+        t_exit, pe, ve = self._exit
+        s = t - t_exit
+        if s < self.brake.duration:
+            d, v, a = self.brake.at(s)
+            u = self._brake_dir
+            return Reference(tuple(p + w * s + d * c for p, w, c in zip(pe, ve, u)),
+                             tuple(w + v * c for w, c in zip(ve, u)), tuple(a * c for c in u), q_yaw)
+        s -= self.brake.duration
         if s < self._return_time:
             T = self._return_time
             u = s / T
-            k = 10 * u ** 3 - 15 * u ** 4 + 6 * u ** 5
-            dk = (30 * u ** 2 - 60 * u ** 3 + 30 * u ** 4) / T
-            ddk = (60 * u - 180 * u ** 2 + 120 * u ** 3) / (T * T)
+            k = u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)  # minimum jerk, rest to rest
+            dk = 30.0 * u * u * (1.0 - u) ** 2 / T
+            ddk = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / (T * T)
             d = tuple(b - a for a, b in zip(self._stop, self.start))
             return Reference(tuple(a + k * e for a, e in zip(self._stop, d)), tuple(dk * e for e in d),
                              tuple(ddk * e for e in d), q_yaw)
@@ -326,17 +362,8 @@ class Pirouette:
 
     def _loop_reference(self, s: float) -> Reference:
         theta, rate, accel = self.profile.at(s)
-        th, w = self.direction * theta, self.direction * rate
-        half = 0.5 * th
-        c, sn = math.cos(half), math.sin(half)
-        q = mul(self.q_z, (c, 0.0, sn, 0.0))  # pitch about body y after the heading
-        thrust = self.loop_thrust(theta, accel)
-        # position and velocity: the ballistic path predicted for the loops (logs, plots)
-        i = min(len(self._drift) - 1, int(s / 0.002)) if self._drift else -1
-        x, z, vx, vz = self._drift[i] if i >= 0 else (0.0, 0.0, 0.0, 0.0)
-        h, v, _ = self._climb(self.climb_time)
-        fx, fy = self._forward()
-        p = (self.start[0] + fx * x, self.start[1] + fy * x, self.start[2] + h + v * s + z)
-        vel = (fx * vx, fy * vx, v + vz)
-        return Reference(p, vel, _ZERO, self.q_z, q=q, w=(0.0, w, 0.0), thrust=thrust)
-
+        half = 0.5 * self.direction * theta
+        q = mul(self.q_z, (math.cos(half), 0.0, math.sin(half), 0.0))  # pitch about body y after the heading
+        p, v = self._loop_path(s)  # flown on attitude: the predicted path, for logs and plots
+        return Reference(p, v, _ZERO, self.q_z, q=q, w=(0.0, self.direction * rate, 0.0),
+                         thrust=self.loop_thrust(theta, accel))

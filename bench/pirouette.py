@@ -1,6 +1,7 @@
 """Altitude lost by the pirouettes of companion/pirouette.py, per airframe and number of loops.
 
 Run:  .venv/bin/python bench/pirouette.py [--seeds 5] [--controller state_feedback] [--param NAME=VALUE ...]
+                                          [--airframes ardrone2 crazyflie px4_x500] [--loops 1 2 3]
 
 Flies the built-in scenarios pirouette_ardrone2, pirouette_crazyflie and pirouette_x500 (motion
 capture at 100 Hz, light turbulence) for 1, 2 and 3 loops and each seed, and prints per airframe
@@ -22,6 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from companion.control import CONTROLLER_NAMES  # noqa: E402
 from companion.pirouette import PIROUETTE_PARAMS  # noqa: E402
 from missions.gesture_metrics import altitude_loss, count_loops  # noqa: E402
 from missions.runner import run_scenario  # noqa: E402
@@ -74,18 +76,29 @@ def parse_params(items) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5, help="seeds per airframe and loops (default 5)")
-    parser.add_argument("--controller", default=None, help="controller (default: the scenarios', state_feedback)")
+    parser.add_argument("--controller", default=None, choices=CONTROLLER_NAMES,
+                        help="controller (default: the scenarios', state_feedback)")
     parser.add_argument("--param", action="append", metavar="NAME=VALUE", help="vehicle or PIR_* parameter")
+    parser.add_argument("--airframes", nargs="+", choices=tuple(SCENARIOS), default=tuple(SCENARIOS),
+                        help="airframes (default all three)")
+    parser.add_argument("--loops", nargs="+", type=int, choices=(1, 2, 3), default=(1, 2, 3),
+                        help="numbers of loops (default 1 2 3)")
     args = parser.parse_args(argv)
+    if args.seeds < 1:
+        parser.error("--seeds must be at least 1")
     params = parse_params(args.param)
     seeds = range(1, args.seeds + 1)
     print(f"pirouettes, {args.seeds} seeds, controller {args.controller or 'state_feedback'}"
           + (f", {params}" if params else ""))
     print(f"{'airframe':10s} {'loops':>5s} {'counted':>7s} {'lost max m':>10s} {'lost mean m':>11s} "
           f"{'climb m':>7s} {'drift m':>7s} {'end m':>6s} {'back s':>6s} {'crashed':>7s}")
-    for airframe in SCENARIOS:
-        for loops in (1, 2, 3):
-            runs = [fly(airframe, loops, seed, args.controller, params) for seed in seeds]
+    for airframe in args.airframes:
+        for loops in args.loops:
+            try:
+                runs = [fly(airframe, loops, seed, args.controller, params) for seed in seeds]
+            except ValueError as exc:  # a parameter name or value refused: one line, no traceback
+                print(f"pirouette.py: error: {exc}", file=sys.stderr)
+                return 2
             counted = sorted({r["loops"] for r in runs})
             loss = [r["loss"] for r in runs]
             print(f"{airframe:10s} {loops:5d} {','.join(map(str, counted)):>7s} {max(loss):10.2f} {np.mean(loss):11.2f} "

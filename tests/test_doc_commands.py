@@ -175,6 +175,7 @@ BENCH = {
         "--trials 1 --airframes crazyflie --duration 2.5 --workers 1 --out {tmp} --doc {tmp}/TOSS.md "
         "--figures {tmp}/figures",
     ".venv/bin/python bench/campaign.py": "--trials 2 --repeat 1",
+    ".venv/bin/python bench/pirouette.py --seeds 5": "--seeds 1 --airframes crazyflie --loops 1",
 }
 # what each benchmark's table starts with (its header line)
 BENCH_TABLE = {
@@ -182,7 +183,7 @@ BENCH_TABLE = {
     "kalman_cost.py": "filterpy µs", "controllers.py": "wrote", "onboard_tick.py": "µs per frame",
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
     "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
-    "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)",
+    "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)", "pirouette.py": "lost max m",
 }
 
 # Commands that run to their end, as written, in the scratch directory (test_finishing_commands).
@@ -512,6 +513,8 @@ PYTHON.update({
         "_stack.send_signal(2)\n_stack.wait(30)\n",
         r"truth until t = 10\.0"),
     "docs/bridges.md: import numpy as np": None,  # test_rotorpy_driver_flies_with_the_companion
+    "docs/GESTURES.md: from companion.control.base import VehicleState": (
+        "", "", r"^\['climb', 'loop', 'brake', 'return'\] back at the start after \d+\.\d s$"),
 })
 
 # Runs a block as the REPL would: top-level `await` allowed, a last expression printed.

@@ -70,6 +70,19 @@ _MIN_RETURN = 1.0  # s
 _ZERO = (0.0, 0.0, 0.0)
 
 
+def pirouette_params(params) -> ParamSet:
+    """The PIR_* values out of `params`: None (defaults), a ParamSet holding them (a mode's, which
+    may hold others too) or a dict (names other than PIR_* are left out; a bad PIR_* name or
+    value raises ParamError)."""
+    if params is None:
+        return ParamSet(PIROUETTE_PARAMS)
+    if isinstance(params, ParamSet):
+        values = {p.name: params[p.name] for p in PIROUETTE_PARAMS if p.name in params.values}
+    else:
+        values = {k: v for k, v in dict(params).items() if str(k).startswith("PIR_")}
+    return ParamSet(PIROUETTE_PARAMS, values)
+
+
 def _smooth(u: float) -> float:
     """0 -> 1 as (1 - cos(pi u)) / 2 for u in 0..1."""
     if u <= 0.0:
@@ -211,7 +224,7 @@ class Pirouette:
                  heading: float):
         if isinstance(loops, bool) or not isinstance(loops, int) or not 1 <= loops <= MAX_LOOPS:
             raise ValueError(f"loops must be 1, 2 or 3, got {loops!r}")
-        p = params if isinstance(params, ParamSet) else ParamSet(PIROUETTE_PARAMS, params)
+        p = pirouette_params(params)
         self.model, self.loops, self.t0 = model, loops, t0
         self.start = tuple(state.p)
         m, n, f_max = model.mass, len(model.rotors), model.max_rotor_thrust

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from companion.control.base import VehicleState
-from companion.params import ParamError
-from companion.pirouette import PIROUETTE_PARAMS, LoopProfile, Pirouette, SpeedChange, pitch_authority
+from companion.params import Param, ParamError, ParamSet
+from companion.pirouette import (PIROUETTE_PARAMS, LoopProfile, Pirouette, SpeedChange, pirouette_params,
+                                 pitch_authority)
 from companion.quat import conj, mul, rotate
 from missions.gesture_metrics import altitude_loss, count_loops
 from missions.runner import run_scenario
@@ -128,6 +129,18 @@ def test_bad_requests_are_refused_with_a_reason():
     with pytest.raises(ParamError, match="PIR_ACC_FRAC"):
         Pirouette(model("ardrone2"), {"PIR_ACC_FRAC": 3.0}, 1, 0.0, START, 0.0)
     assert all(p.name.startswith("PIR_") and p.doc and len(p.name) <= 16 for p in PIROUETTE_PARAMS)
+
+
+def test_a_modes_parameters_may_be_passed_whole():
+    # a mode lists PIROUETTE_PARAMS among its own: its ParamSet or dict goes in as it is
+    mode = ParamSet([Param("GST_ALT", 1.5, "m"), *PIROUETTE_PARAMS], {"PIR_DIR": -1, "GST_ALT": 2.0})
+    assert pirouette_params(mode)["PIR_DIR"] == -1
+    assert pirouette_params({"GST_ALT": 2.0, "PIR_RATE_MAX": 400.0})["PIR_RATE_MAX"] == 400.0
+    assert pirouette_params(None)["PIR_RATE_MAX"] == 720.0
+    slow = Pirouette(model("crazyflie"), mode.values | {"PIR_RATE_MAX": 400.0}, 2, 0.0, START, 0.0)
+    assert slow.direction == -1.0 and slow.profile.rate == pytest.approx(math.radians(400.0))
+    with pytest.raises(ParamError, match="PIR_RATE_MAXX"):
+        pirouette_params({"PIR_RATE_MAXX": 400.0})
 
 
 def fly_pirouette(airframe, loops, controller=None, seed=None):

@@ -17,7 +17,7 @@ Phases (the stages of a flip as flight controllers fly it: climb, spin, recover)
           reference attitude: PIR_THR_MAX of full thrust when upright falling as cos(theta) to a
           floor while the thrust points down, never below what the pitch torque needs;
   brake   flown on position: from the measured state at the loop's end, the velocity brought
-          to zero with a smooth deceleration (peak PIR_BRAKE_ACC of the thrust margin);
+          to zero along its own direction as hard as PIR_THR_MAX allows, ramped like the climb;
   return  flown on position: a minimum-jerk move back to the starting point;
   hover   the starting point (done).
 
@@ -106,13 +106,15 @@ class LoopProfile:
     ramp) up to the peak rate, a cruise, and the mirror image down; tabulated every _GRID s."""
 
     def __init__(self, angle: float, accel: float, rate_max: float, ramp: float):
+        if not (angle > 0.0 and accel > 0.0 and rate_max > 0.0 and ramp > 0.0):
+            raise ValueError("a loop profile needs a positive angle, acceleration, rate and ramp")
         self.angle = angle
         # spin-up time T_up = ramp + w / accel covers w T_up / 2; up + down: w (ramp + w / accel) = angle
         w = 0.5 * accel * (-ramp + math.sqrt(ramp * ramp + 4.0 * angle / accel))
         w = min(w, rate_max)
         hold = w / accel - ramp
         if hold < 0.0:  # too short for a plateau: two ramps only, at a lower peak acceleration
-            w = min(rate_max, math.sqrt(angle * accel / 2.0) if ramp <= 0.0 else angle / (2.0 * ramp))
+            w = min(rate_max, angle / (2.0 * ramp))
             hold, accel = 0.0, w / ramp
         self.rate, self.accel, self.ramp, self.hold = w, accel, ramp, hold
         self.spin_up = 2.0 * ramp + hold
@@ -130,8 +132,6 @@ class LoopProfile:
             s, sign = self.duration - s, -1.0
         elif s > up:
             return 0.0
-        if r <= 0.0:
-            return sign * self.accel
         if s < r:
             return sign * self.accel * _smooth(s / r)
         if s < r + self.hold:
@@ -170,6 +170,8 @@ class SpeedChange:
     lower peak when the ramps alone would overshoot dv.  `at(s)` -> (distance, speed, accel)."""
 
     def __init__(self, dv: float, acc: float, ramp: float, fall: bool):
+        if not ramp > 0.0:
+            raise ValueError("a speed change needs a positive ramp")
         self.fall = fall
         ramps = ramp if fall else 0.5 * ramp  # speed gained on the ramps per unit of acc
         if dv <= 0.0 or acc <= 0.0:
@@ -185,11 +187,11 @@ class SpeedChange:
         A, r = self.acc, self.ramp
         if s <= 0.0 or A == 0.0:
             return 0.0, 0.0, 0.0
-        k = math.pi / r if r > 0.0 else 0.0
+        k = math.pi / r
         if s < r:  # a = A (1 - cos(k s)) / 2
             return (0.5 * A * (0.5 * s * s - (1.0 - math.cos(k * s)) / (k * k)),
                     0.5 * A * (s - math.sin(k * s) / k), A * _smooth(s / r))
-        x = 0.5 * A * (0.5 * r * r - 2.0 / (k * k)) if r > 0.0 else 0.0
+        x = 0.5 * A * (0.5 * r * r - 2.0 / (k * k))
         v = 0.5 * A * r
         u = min(s - r, self.hold)
         x, v = x + v * u + 0.5 * A * u * u, v + A * u

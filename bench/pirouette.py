@@ -9,7 +9,8 @@ and loops: loops counted from the attitude (missions/gesture_metrics.py count_lo
 every seed flew 3), the altitude lost below the starting height (worst and mean over the seeds),
 the height the climb before the loops reaches above the start, how far the vehicle drifts from
 the start, its distance from the start at the end, and the time from the start of the pirouette
-until it is back in hover (the reference's `done`).  --param sets vehicle parameters
+until it stays within 0.1 m of the start.  --figures DIR also draws, for the most loops asked,
+the first seed's attitude as Euler angles beside the quaternion (the thesis's Figs. 4.15-4.16).  --param sets vehicle parameters
 (PX4C_Z_VEL_UP=8 ...); PIR_* names go to the pirouette.
 """
 
@@ -26,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from companion.control import CONTROLLER_NAMES  # noqa: E402
 from companion.pirouette import PIROUETTE_PARAMS  # noqa: E402
 from missions.gesture_metrics import altitude_loss, count_loops  # noqa: E402
+from missions.plots import plot_euler_view  # noqa: E402
 from missions.runner import run_scenario  # noqa: E402
 from missions.scenario import load_scenario  # noqa: E402
 
@@ -34,7 +36,7 @@ _PIR = {p.name for p in PIROUETTE_PARAMS}
 
 
 def fly(airframe: str, loops: int, seed: int, controller: str | None, params: dict) -> dict:
-    """One pirouette flight and its figures."""
+    """One pirouette flight and its figures (and its log, under "log")."""
     scenario = load_scenario(SCENARIOS[airframe])
     scenario.seed = seed
     (vehicle,) = scenario.vehicles
@@ -56,7 +58,7 @@ def fly(airframe: str, loops: int, seed: int, controller: str | None, params: di
     away = np.nonzero(np.linalg.norm(pos - point, axis=1) > 0.1)[0]  # last tick farther than 0.1 m
     return {"loops": count_loops(q), "loss": altitude_loss(log, start, t[-1]),
             "climb": float(pos[after, 2].max() - point[2]), "drift": float(horizontal.max()),
-            "end": float(np.linalg.norm(pos[-1] - point)), "crashed": bool(metrics["crashed"]),
+            "end": float(np.linalg.norm(pos[-1] - point)), "crashed": bool(metrics["crashed"]), "log": log,
             "back": float(t[away[-1] + 1] - start) if away.size and away[-1] < len(t) - 1 else float("nan")}
 
 
@@ -83,6 +85,10 @@ def main(argv=None) -> int:
                         help="airframes (default all three)")
     parser.add_argument("--loops", nargs="+", type=int, choices=(1, 2, 3), default=(1, 2, 3),
                         help="numbers of loops (default 1 2 3)")
+    parser.add_argument("--figures", metavar="DIR", default=None,
+                        help="also write DIR/pirouette_<airframe>_<N>.png for the most loops asked: the "
+                             "attitude of the first seed's flight as Euler angles (3.51) beside the quaternion "
+                             "(Figs. 4.15-4.16)")
     args = parser.parse_args(argv)
     if args.seeds < 1:
         parser.error("--seeds must be at least 1")
@@ -105,6 +111,11 @@ def main(argv=None) -> int:
                   f"{max(r['climb'] for r in runs):7.2f} {max(r['drift'] for r in runs):7.2f} "
                   f"{max(r['end'] for r in runs):6.2f} {max(r['back'] for r in runs):6.1f} "
                   f"{sum(r['crashed'] for r in runs):7d}")
+            if args.figures and loops == max(args.loops):
+                path = Path(args.figures) / f"pirouette_{airframe}_{loops}.png"
+                path.parent.mkdir(parents=True, exist_ok=True)
+                plot_euler_view(runs[0]["log"], path, title=f"{loops} pitch loop{'s' * (loops > 1)} — {airframe}, "
+                                f"{args.controller or 'state_feedback'}: Euler angles (3.51) vs quaternion")
     return 0
 
 

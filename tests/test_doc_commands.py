@@ -175,7 +175,8 @@ BENCH = {
         "--trials 1 --airframes crazyflie --duration 2.5 --workers 1 --out {tmp} --doc {tmp}/TOSS.md "
         "--figures {tmp}/figures",
     ".venv/bin/python bench/campaign.py": "--trials 2 --repeat 1",
-    ".venv/bin/python bench/pirouette.py --seeds 5": "--seeds 1 --airframes crazyflie --loops 1",
+    ".venv/bin/python bench/pirouette.py --seeds 5 --figures docs/gestures":
+        "--seeds 1 --airframes crazyflie --loops 1 --figures {tmp}",
 }
 # what each benchmark's table starts with (its header line)
 BENCH_TABLE = {

@@ -17,7 +17,8 @@ from companion.pirouette import (PIROUETTE_PARAMS, LoopProfile, Pirouette, Speed
 from companion.quat import conj, mul, rotate
 from missions.gesture_metrics import altitude_loss, count_loops
 from missions.runner import run_scenario
-from missions.scenario import load_scenario
+from missions.scenario import load_scenario, scenario_from_dict
+from vocabulary.toml_schema import ConfigError
 from conftest import model
 
 AIRFRAMES = {"ardrone2": "pirouette_ardrone2", "crazyflie": "pirouette_crazyflie", "px4_x500": "pirouette_x500"}
@@ -191,3 +192,32 @@ def test_the_euler_baseline_cannot_fly_them():
     # through 90 deg of pitch (3.51) is singular: the Euler law loses the loop (docs/GESTURES.md)
     _, log, m = fly_pirouette("px4_x500", 1, "euler_smc_backstepping")
     assert m["crashed"] or count_loops(attitudes(log)[log["t"] >= 3.0]) != 1 or abs(log["p_z"][-1] - 3.0) > 0.5
+
+
+def test_a_steady_wind_does_not_break_them():
+    # 3 m/s of wind from the side and behind: the brake and the return fly on position, the loops
+    # on attitude; the vehicle still flies all three loops and comes back over the start
+    for airframe in ("ardrone2", "px4_x500"):
+        scenario = load_scenario(AIRFRAMES[airframe])
+        (vehicle,) = scenario.vehicles
+        scenario.wind = {**scenario.wind, "mean": (3.0, 1.0, 0.0)}
+        scenario.duration = 20.0
+        result = run_scenario(scenario)
+        (log,) = result.logs.values()
+        (m,) = result.metrics.values()
+        assert not m["crashed"] and count_loops(attitudes(log)[log["t"] >= 3.0]) == 3
+        assert altitude_loss(log, 3.0, log["t"][-1]) < ALTITUDE_BOUND[airframe]
+        assert math.dist((log["p_x"][-1], log["p_y"][-1], log["p_z"][-1]), (0.0, 0.0, 3.0)) < 0.3
+
+
+@pytest.mark.parametrize("change, key", [
+    ({"loops": 4}, "trajectory.loops"),
+    ({"params": {"PIR_RATE_MAXX": 400.0}}, "trajectory.params.PIR_RATE_MAXX"),
+    ({"params": {"PIR_ACC_FRAC": 2.0}}, "trajectory.params.PIR_ACC_FRAC"),
+])
+def test_a_scenarios_bad_pirouette_is_a_one_line_error_naming_the_key(change, key):
+    vehicle = {"airframe": "crazyflie", "position": [0.0, 0.0, 3.0],
+               "trajectory": {"kind": "pirouette", "point": [0.0, 0.0, 3.0], **change}}
+    with pytest.raises(ConfigError) as info:
+        scenario_from_dict({"vehicles": [vehicle]}, "s.toml")
+    assert key in str(info.value) and "\n" not in str(info.value)

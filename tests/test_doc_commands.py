@@ -176,6 +176,8 @@ BENCH = {
         "--figures {tmp}/figures",
     ".venv/bin/python bench/campaign.py": "--trials 2 --repeat 1",
     ".venv/bin/python bench/gestures.py --out docs/gestures": "--out {tmp}",
+    ".venv/bin/python bench/pirouette.py --seeds 5 --figures docs/gestures":
+        "--seeds 1 --airframes crazyflie --loops 1 --figures {tmp}",
 }
 # what each benchmark's table starts with (its header line)
 BENCH_TABLE = {
@@ -184,6 +186,7 @@ BENCH_TABLE = {
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
     "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
     "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)", "gestures.py": "session: reference pitch",
+    "pirouette.py": "lost max m",
 }
 
 # Commands that run to their end, as written, in the scratch directory (test_finishing_commands).
@@ -514,6 +517,8 @@ PYTHON.update({
         "_stack.send_signal(2)\n_stack.wait(30)\n",
         r"truth until t = 10\.0"),
     "docs/bridges.md: import numpy as np": None,  # test_rotorpy_driver_flies_with_the_companion
+    "docs/GESTURES.md: from companion.control.base import VehicleState": (
+        "", "", r"^\['climb', 'loop', 'brake', 'return'\] back at the start after \d+\.\d s$"),
 })
 
 # Runs a block as the REPL would: top-level `await` allowed, a last expression printed.

@@ -218,9 +218,8 @@ def test_armband_key_is_checked():
         scenario_from_dict({"vehicles": [{"airframe": "ardrone2", "armband": {"script": "wave 3"}}]}, "x.toml")
 
 
-# the loops: the AR.Drone 2's bound on the altitude lost per loop count, as measured for the
-# pirouettes (docs/GESTURES.md "Pirouettes"), at the 4 m the gesture_loops scenario climbs to
-LOSS_BOUND = {1: 0.5, 2: 1.5, 3: 3.0}
+# the AR.Drone 2's stated bound on the altitude the loops lose (docs/GESTURES.md, Pirouettes)
+LOSS_BOUND = 1.0
 
 
 def test_loops_recording_flies_three_two_one_loops_and_returns_to_hover():
@@ -238,10 +237,10 @@ def test_loops_recording_flies_three_two_one_loops_and_returns_to_hover():
     for (a, b), loops in zip(windows, (3, 2, 1)):
         w = (t >= a) & (t <= b)
         assert count_loops(attitude(log, w)) == loops
-        assert altitude_loss(log, a, b) <= LOSS_BOUND[loops]
+        assert altitude_loss(log, a, b) <= LOSS_BOUND
         end = np.searchsorted(t, b)
         assert abs(log["p_x"][end]) < 0.3 and abs(log["p_y"][end]) < 0.3  # back where the loops began
-        assert abs(log["p_z"][end] - 4.0) < 0.3
+        assert abs(log["p_z"][end] - 3.0) < 0.3
     for words in ("Gesture: 3 loops", "Gesture: 2 loops", "Gesture: 1 loop"):
         assert words in texts(store["pilot"])
 
@@ -253,12 +252,12 @@ def test_user_1_from_a_ground_station_flies_the_loops():
         if t > 5.0 and "two" not in answers:
             answers["two"] = pilots[0].vehicle.command(ModeCommand(MAV_CMD_USER_1, (0.0, 2.0) + (math.nan,) * 6))
 
-    _, log = fly("rest for 15", 16.0, params={"GST_ALT": 4.0}, on_tick=command)
+    _, log = fly("rest for 15", 16.0, params={"GST_ALT": 3.0}, on_tick=command)
     assert answers["two"].result == RESULT_ACCEPTED
     after = log["t"] > 5.0
     assert count_loops(attitude(log, after)) == 2 and log["tm_GST_DONE"][-1] == 2
-    assert altitude_loss(log, 5.0, 16.0) <= LOSS_BOUND[2]
-    assert abs(log["p_x"][-1]) < 0.3 and abs(log["p_z"][-1] - 4.0) < 0.3
+    assert altitude_loss(log, 5.0, 16.0) <= LOSS_BOUND
+    assert abs(log["p_x"][-1]) < 0.3 and abs(log["p_z"][-1] - 3.0) < 0.3
 
 
 def test_the_thesis_style_figures_draw_from_a_gesture_log(tmp_path):

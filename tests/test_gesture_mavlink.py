@@ -6,6 +6,7 @@ joystick's MANUAL_CONTROL overrides the band."""
 from __future__ import annotations
 
 import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -43,5 +44,37 @@ def test_a_ground_station_flies_gesture_loops_and_overrides_with_its_joystick(tm
             g.wait_text("Gesture: joystick override")
             g.wait("NAMED_VALUE_INT", lambda m: m.name == "GST_OVR" and m.value == 1)
             g.wait_text("Gesture: back to the band (joystick lost)", timeout=10.0)
+        finally:
+            g.close()
+
+
+def test_quatstack_armband_over_udp_unlocks_and_asks_for_a_loop_the_gcs_sees(tmp_path):
+    """End to end: `quatstack armband --synthetic` (a real process) sends the band's datagrams to the
+    onboard process's armband socket; GESTURE unlocks, a double tap with no gesture asks for one loop,
+    the ground station sees the texts and GST_DONE, and the band falling silent locks it again."""
+    script = "rest for 0.5; double_tap; rest for 1; double_tap; rest for 2.5"
+    with Harness(tmp_path / "state", airframe="ardrone2", params={"GST_ALT": 3.0},
+                 armband="udpin:127.0.0.1:0") as h:
+        g = MiniGcs(h.port)
+        try:
+            g.connect()
+            g.wait_until(lambda: not h.vehicle.prearm_failures(), 5.0, "ready")
+            assert g.set_mode(GESTURE_MAIN, 0) == ACCEPTED and g.command(400, 1) == ACCEPTED
+            g.wait_text("Gesture: at altitude", timeout=20.0)
+            port = h.process.armband.address[1]
+            sender = subprocess.Popen([sys.executable, "-m", "missions.cli", "armband", "--synthetic", script,
+                                       "--to", f"udp:127.0.0.1:{port}"], cwd=Path(__file__).parents[1],
+                                      env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])},
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            try:
+                g.wait_text("Gesture: unlocked", timeout=15.0)
+                g.wait_text("Gesture: 1 loop", timeout=10.0)
+                g.wait("NAMED_VALUE_INT", lambda m: m.name == "GST_DONE" and m.value == 1, timeout=30.0)
+                out, err = sender.communicate(timeout=20.0)
+                assert sender.returncode == 0, err
+            finally:
+                sender.kill()
+            g.wait_text("Gesture: locked (band lost)", timeout=5.0)
+            g.wait("NAMED_VALUE_INT", lambda m: m.name == "GST_LOCK" and m.value == 1)
         finally:
             g.close()

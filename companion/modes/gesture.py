@@ -125,7 +125,6 @@ class Gesture(Mode):
         p = state.p if state is not None else (0.0, 0.0, 0.0)
         ground = ctx.home[2] if ctx.home is not None else p[2]
         self.z_hold = ground + ctx.params["GST_ALT"] if self.climbing else p[2]
-        ctx.ensure_references()
         ctx.follower.reset(p, state.v if state is not None else (0.0, 0.0, 0.0), ctx.t)
         ctx.yaw.reset(psi, ctx.t)
         self.hold_point = (p[0], p[1], self.z_hold)

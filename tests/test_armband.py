@@ -289,6 +289,19 @@ def test_bad_files_name_file_and_line(tmp_path, name, text, message):
         load_samples(tmp_path / name)
 
 
+def test_the_documented_record_reads():
+    import json
+    import re
+    from missions.armband_script import RECORDINGS
+    doc = (RECORDINGS.parents[1] / "docs" / "GESTURES.md").read_text()
+    (text,) = re.findall(r"```json\n(.*?)```", doc, re.S)
+    s = sample_from_record(json.loads(text))
+    assert s.t == 12.34 and s.pose == POSE_REST and s.gyro is None
+    assert angles(s)[1] == pytest.approx(10.0, abs=1e-3)  # the hand 10 deg down
+    assert "t,qw,qx,qy,qz,gx,gy,gz,ax,ay,az,emg0,emg1,emg2,emg3,emg4,emg5,emg6,emg7,pose" in doc
+    assert ",".join(CSV_HEADER) in doc
+
+
 def test_missing_file_is_a_one_line_error(tmp_path):
     with pytest.raises(ValueError, match="cannot read"):
         load_samples(tmp_path / "none.jsonl")

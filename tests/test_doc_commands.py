@@ -13,7 +13,7 @@ doc needs a run here (or a line in ELSEWHERE / CANNOT_RUN saying why not).
 
 How they run: as real processes in a scratch directory (the tests' `shell` of
 test_help_examples.py: `quatstack` is this checkout's `python -m missions.cli`, HOME is the
-scratch directory, the well-known ports 4560, 14540, 14550, 14580 are moved to free ones, and a
+scratch directory, the well-known ports 4560, 14540, 14550, 14580, 14650 are moved to free ones, and a
 command that serves until stopped is started, waited for until it says it is ready, and stopped
 with Ctrl-C).  A command that finishes runs to its end and must exit 0 with its key output.
 The benchmarks run in a reduced form (BENCH: fewer repeats, shorter runs) only to show that
@@ -208,6 +208,10 @@ ELSEWHERE = {
     'docs/scenarios.md: name = "windy_hover"':
         "tests/test_scenarios_cli.py::test_the_documented_example_scenario_loads_and_flies",
     "docs/campaigns.md: [campaign]": "tests/test_campaign.py::test_the_documented_campaign_table_loads_and_flies",
+    ".venv/bin/python -m missions.armband_script":
+        "tests/test_armband.py::test_the_regeneration_command_writes_both_recordings",
+    'docs/GESTURES.md: {"t": 12.34, "q": [0.996195, 0.0, 0.087156, 0.0], "emg": [3, -5, 2, 0, -1, 7, -4, 1], "pose": 0}':
+        "tests/test_armband.py::test_the_documented_record_reads",
     "dask scheduler --port 8786": "tests/test_campaign.py::test_the_documented_cluster_commands_run_a_campaign",
     "dask worker tcp://HEAD:8786 --nworkers 2 --nthreads 1":
         "tests/test_campaign.py::test_the_documented_cluster_commands_run_a_campaign",
@@ -265,6 +269,12 @@ SESSIONS = {
                                  "quatstack fc-emulator --sim tcp:127.0.0.1:PORT --listen udpin:127.0.0.1:14580 --flavour px4",
                                  "quatstack companion --bridge px4 --fc udpout:127.0.0.1:14580 --gcs udpout:127.0.0.1:14550"],
     "test_up_serves": ["quatstack up gps_field"],
+    "test_armband_from_another_terminal": [
+        "quatstack up demo_field",
+        "quatstack armband --synthetic session --to udp:127.0.0.1:14650",
+        "quatstack armband --replay missions/armband/loops.jsonl --to udp:127.0.0.1:14650",
+        'quatstack armband --synthetic "double_tap; tilt right 30 for 2; off" --raw-imu --to udp:127.0.0.1:14650',
+        "quatstack armband --synthetic loops --record out/loops.csv"],
     "test_companion_on_gps_flies_the_sitl_world": ["quatstack companion --estimator ins"],
     "test_gcs_commands_against_a_vehicle": ["quatstack gcs download > m.waypoints", "quatstack gcs param list | sort",
                                             "quatstack gcs param list", "quatstack gcs monitor"],
@@ -444,6 +454,22 @@ def test_up_serves(shell):
     shell.run(line)
     with GcsClient(f"udpin:127.0.0.1:{shell.ports[14550]}", timeout=20.0) as gcs:  # gps_field's vehicle is there
         assert gcs.sysid == 1
+
+
+def test_armband_from_another_terminal(shell):
+    """docs/GESTURES.md: `quatstack up`, then `quatstack armband` sending to the port it printed.  The
+    streams are sent 20 times faster than written (--speed 20): this checks that they flow, not their pace."""
+    up, *armband = SESSIONS["test_armband_from_another_terminal"]
+    shell.run(up)
+    port = shell.ports[14650]
+    assert f"armband in: udp 127.0.0.1:{port}" in shell.servers[0][2].read_text()
+    with GcsClient(f"udpin:127.0.0.1:{shell.ports[14550]}", timeout=20.0) as gcs:
+        assert gcs.sysid == 1
+        for line in armband:
+            shell.run(line + " --speed 20")
+        gcs._wait(("STATUSTEXT",), 1.5, lambda m: False)  # read what the vehicle sent meanwhile
+        assert not [t for t in gcs.state.statustexts if "Armband" in t]  # every datagram was good
+    assert (shell.dir / "out" / "loops.csv").read_text().count("\n") == 1 + 1800
 
 
 def test_companion_on_gps_flies_the_sitl_world(shell):

@@ -70,8 +70,10 @@ def test_params_are_named_documented_and_do_not_clash_with_onboard():
     assert not onboard & set(names)
     for p in Vehicle.PARAMS:
         # COM_ and BAT_: PX4's own names of the battery failsafe, which QGroundControl's safety page edits;
-        # TH_: the THROW mode's (its toss law's and launch detector's); TB_: its baseline law's
-        assert p.name.split("_")[0] in ("VEH", "MIS", "NAV", "FS", "LOOP", "CAL", "COM", "BAT", "TH", "TB"), p.name
+        # TH_: the THROW mode's (its toss law's and launch detector's); TB_: its baseline law's;
+        # ARM_: the armband input's raw-IMU attitude filter
+        assert p.name.split("_")[0] in ("VEH", "MIS", "NAV", "FS", "LOOP", "CAL", "COM", "BAT", "TH", "TB",
+                                        "ARM"), p.name
         assert len(p.name) <= 16 and p.doc
         p.check(p.default)
 

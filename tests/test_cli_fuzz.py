@@ -71,7 +71,7 @@ CASES = {
     "params": (["params"], [option("--controller", ["no_such", "x"]), unknown_option(), spare_positional()]),
     "up": (["up", "hover", "--gcs-port", "0", "--api-port", "0", "--sim-port", "0"], [
         option("--speed", number), option("--gcs-port", BAD_PORTS[3:]), option("--cpus", ["x", "-1", "3-1", "0,,1"]),
-        unknown_option()]),
+        option("--armband-port", BAD_PORTS[3:]), unknown_option()]),
     "up file": (["up", MISSING], [st.just([])]),
     "demo": (["demo", "--plan", MISSING], [st.just([]), unknown_option()]),
     "sitl": (["sitl", "hover", "--base-port", "0"], [
@@ -84,7 +84,16 @@ CASES = {
         option("--duration", number), st.sampled_from([["--origin", "nan", "0", "0"], ["--origin", "91", "0", "0"],
                                                        ["--origin", "0", "181", "0"], ["--origin", "0", "0", "inf"],
                                                        ["--origin", "1", "2"]]),
-        option("--fc", BAD_CONNECTIONS), unknown_option()]),
+        option("--fc", BAD_CONNECTIONS), option("--armband", BAD_CONNECTIONS + ["tcp:127.0.0.1:5", "udpout:1.2.3.4:5"]),
+        unknown_option()]),
+    "armband": (["armband", "--synthetic", "rest", "--to", "udp:127.0.0.1:9", "--quiet"], [
+        option("--speed", number), option("--rate", number + ["1001"]), option("--seed", ["abc", "-1", "1.5", "9" * 20]),
+        option("--to", BAD_CONNECTIONS + ["udpin:127.0.0.1:5", "udp:127.0.0.1:0", "tcp:127.0.0.1:5"]),
+        option("--synthetic", ["jump", "tilt sideways 3", "rest for -1", "yaw", "at -1; rest", MISSING]),
+        option("--replay", [MISSING]), option("--record", ["x.csv"]), unknown_option(), spare_positional()]),
+    "armband file": (["armband", "--replay", MISSING, "--to", "udp:127.0.0.1:9"], [st.just([])]),
+    "armband record": (["armband", "--synthetic", "rest", "--record", "x.csv"], [
+        option("--record", ["x.txt", "/proc/x.csv"]), st.just(["--loop"])]),
     "gcs": (["gcs", "--timeout", "0.2"], [
         option("--timeout", number), option("--sysid", BAD_SYSIDS), option("--connect", BAD_CONNECTIONS),
         option("--client", ["qgc"]), unknown_option()], ["clear"]),
@@ -140,6 +149,7 @@ def test_bad_arguments_are_refused_in_one_line(name, data, capsys):
     ["gcs", "--connect", "tcp:host", "arm"],
     ["companion", "--sysid", "0"],
     ["up", "hover", "--speed", "-1"],
+    ["armband", "--synthetic", "jump", "--to", "udp:127.0.0.1:9"],
 ])
 def test_as_real_processes_no_traceback(argv):
     proc = subprocess.run([sys.executable, "-m", "missions.cli", *argv], cwd=ROOT, capture_output=True, text=True,

@@ -185,7 +185,7 @@ def _run(args) -> int:
           f"{args.speed:g}x real time{', looping' if args.loop else ''}", flush=True)
     from tqdm import tqdm
     started = time.monotonic()
-    with tqdm(total=round(duration, 2), unit="s", desc="armband", file=sys.stderr, dynamic_ncols=True,
+    with tqdm(total=round(duration, 2), unit="s", desc="armband", file=sys.stderr,
               disable=args.quiet or not sys.stderr.isatty(), bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s "
               "[{elapsed}<{remaining}]") as bar:
         def progress(t: float, passes: int) -> None:

@@ -194,3 +194,48 @@ def test_up_without_armband_opens_no_socket(tmp_path):
         log = tmp_path / "state" / "companion-sys1.log"
         wait_for(lambda: "controller" in log.read_text(), 30.0, "the companion started")
         assert "armband" not in log.read_text()
+
+
+# ------------------------------------------------------------------ the sender alone
+def test_progress_bar_on_a_terminal_only():
+    import fcntl
+    import pty
+    import struct
+    import termios
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
+        sink.bind(("127.0.0.1", 0))
+        argv = [sys.executable, "-m", "missions.cli", "armband", "--synthetic", "rest for 1", "--to",
+                f"udp:127.0.0.1:{sink.getsockname()[1]}", "--speed", "4"]
+        master, slave = pty.openpty()
+        fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a 100-column terminal
+        proc = subprocess.Popen(argv, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=slave)
+        os.close(slave)
+        shown = b""
+        while True:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:  # the terminal closed: the process is gone
+                break
+            if not chunk:
+                break
+            shown += chunk
+        os.close(master)
+        assert proc.wait(30) == 0
+        piped = quatstack(*argv[3:])
+    assert b"armband" in shown and b"100%" in shown and b"| 1.0/1.0 s" in shown  # the bar, at its end
+    assert piped.returncode == 0 and piped.stderr == ""  # not a terminal: no bar
+
+
+def test_loop_sends_again_with_increasing_times_until_ctrl_c():
+    import signal
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
+        sink.bind(("127.0.0.1", 0))
+        proc = subprocess.Popen([sys.executable, "-m", "missions.cli", "armband", "--synthetic", "rest for 0.2",
+                                 "--to", f"udp:127.0.0.1:{sink.getsockname()[1]}", "--loop", "--speed", "2"],
+                                cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        sink.settimeout(30)
+        times = [decode_datagram(sink.recv(65536)).t for _ in range(25)]  # two and a half passes of 10
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and "Traceback" not in err
+    assert times == pytest.approx([0.02 * i for i in range(25)])  # the second pass goes on from 0.2 s

@@ -53,7 +53,9 @@ CSV_HEADER = ("t", "qw", "qx", "qy", "qz", "gx", "gy", "gz", "ax", "ay", "az",
               *(f"emg{i}" for i in range(EMG_CHANNELS)), "pose")
 _CSV_GROUPS = (("q", CSV_HEADER[1:5]), ("gyro", CSV_HEADER[5:8]), ("accel", CSV_HEADER[8:11]))
 _DIGITS = 6  # decimals written for t, q, gyro and accel (us, 1e-6)
-Q_NORM_TOLERANCE = 0.1  # a record's q must have norm 1 +/- this; it is normalised
+Q_NORM_TOLERANCE = 0.1  # a record's q must have norm 1 +/- this
+Q_NORM_KEEP = 1e-5  # ... and is normalised when further than this from 1 (6 decimals stay within it, so
+#                     reading a written record and writing it again gives the same digits)
 
 
 def sample_to_record(s: ArmbandSample) -> dict:
@@ -97,7 +99,8 @@ def sample_from_record(record) -> ArmbandSample:
         n = math.sqrt(sum(c * c for c in q))
         if abs(n - 1.0) > Q_NORM_TOLERANCE:
             raise ValueError(f"q must be a unit quaternion [w, x, y, z], its norm is {n:.3g}")
-        q = tuple(c / n for c in q)
+        if abs(n - 1.0) > Q_NORM_KEEP:
+            q = tuple(c / n for c in q)
     gyro, accel = _vector(record, "gyro", 3), _vector(record, "accel", 3)
     if q is None and (gyro is None or accel is None):
         raise ValueError("neither q nor gyro + accel: a sample needs the attitude or the raw IMU")

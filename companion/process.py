@@ -11,13 +11,15 @@ Time is the frame's: the simulator's clock in lockstep, the firmware's otherwise
 code runs both ways. With a bridge that offers run_frames (sitl) each frame is answered from
 inside the socket reader, without an asyncio task wake-up per frame (the lockstep fast path).
 The MAVLink server answers ground stations on its own asyncio task; it runs while the loop waits
-for the next frame (and the loop yields to it when frames are queued).
+for the next frame (and the loop yields to it when frames are queued).  With `armband`, a UDP
+socket on the same loop feeds the armband's datagrams to the vehicle (companion/armband_link.py).
 
 Restart (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, on the ground): the server, the vehicle and the onboard
 pipeline are closed and built again from the start-up arguments, exactly as a new process would
 build them: parameters and mission restored from the state directory, a new tlog, sequence numbers
 from 0, no armed state, no home, a fresh estimator.  The bridge (the flight controller or the
-simulator) stays connected, as a flight controller's link survives a companion reboot.
+simulator) stays connected, as a flight controller's link survives a companion reboot, and so does
+the armband socket (it feeds the new vehicle).
 """
 
 from __future__ import annotations

@@ -258,7 +258,10 @@ def _run_step(gen: _Generator, words: list[str], where: str) -> None:
             raise ValueError(f"{where}: noise {args[0]!r}: expected on or off")
         gen.noise = args[0] == "on"
     elif name == "at":
-        k = gen.count(_number(args[0], f"{where}: at"))
+        seconds = _number(args[0], f"{where}: at")
+        if seconds < 0.0:
+            raise ValueError(f"{where}: at {args[0]}: the time must be >= 0 s")
+        k = gen.count(seconds)
         if k < gen.k:
             raise ValueError(f"{where}: at {args[0]}: the script is already at {gen.k * gen.dt:g} s")
         for _ in range(k - gen.k):

@@ -161,6 +161,7 @@ def test_comments_semicolons_and_lines_mix():
     ("up_down_up for 2", "up_down_up takes no 'for SECONDS'"),
     ("noise maybe", "noise 'maybe': expected on or off"),
     ("rest for 3; at 1", "at 1: the script is already at 3 s"),
+    ("at -1", "at -1: the time must be >= 0 s"),
     ("silence", "expected silence SECONDS"),
     ("rest for nan", "'nan' is not a finite number"),
 ])
@@ -218,9 +219,11 @@ def test_record_round_trip_and_datagram():
     assert "q" not in sample_to_record(imu_only) and sample_from_record(sample_to_record(imu_only)) == imu_only
 
 
-def test_a_record_needs_only_t_and_q():
-    s = sample_from_record({"t": 0, "q": [2, 0, 0, 0.0]} | {"q": [0.99, 0, 0, 0]})
+def test_a_record_needs_only_t_and_q_and_q_is_normalised():
+    s = sample_from_record({"t": 0, "q": [0.99, 0, 0, 0]})
     assert s.q == (1.0, 0.0, 0.0, 0.0) and s.emg == (0,) * 8 and s.pose == POSE_REST
+    nearly = (0.707107, 0.707107, 0.0, 0.0)  # a unit q written with 6 decimals: kept as written
+    assert sample_from_record({"t": 0, "q": list(nearly)}).q == nearly
 
 
 @pytest.mark.parametrize("record, message", [

@@ -239,3 +239,12 @@ def test_loop_sends_again_with_increasing_times_until_ctrl_c():
         out, err = proc.communicate(timeout=30)
     assert proc.returncode == 130 and "Traceback" not in err
     assert times == pytest.approx([0.02 * i for i in range(25)])  # the second pass goes on from 0.2 s
+
+
+def test_a_recording_converts_between_formats(tmp_path):
+    from companion.armband import load_samples
+    from missions.armband_script import RECORDINGS
+    out = quatstack("armband", "--replay", str(RECORDINGS / "loops.jsonl"), "--record", str(tmp_path / "loops.csv"))
+    assert out.returncode == 0, out.stderr
+    assert "wrote" in out.stdout and "1800 samples" in out.stdout
+    assert load_samples(tmp_path / "loops.csv") == load_samples(RECORDINGS / "loops.jsonl")

@@ -89,7 +89,7 @@ CASES = {
     "armband": (["armband", "--synthetic", "rest", "--to", "udp:127.0.0.1:9", "--quiet"], [
         option("--speed", number), option("--rate", number + ["1001"]), option("--seed", ["abc", "-1", "1.5", "9" * 20]),
         option("--to", BAD_CONNECTIONS + ["udpin:127.0.0.1:5", "udp:127.0.0.1:0", "tcp:127.0.0.1:5"]),
-        option("--synthetic", ["jump", "tilt sideways 3", "rest for -1", "yaw", "at -1; rest", MISSING]),
+        option("--synthetic", ["jump", "tilt sideways 3", "rest for -1", "yaw", "at -1; rest", "silence 1", MISSING]),
         option("--replay", [MISSING]), option("--record", ["x.csv"]), unknown_option(), spare_positional()]),
     "armband file": (["armband", "--replay", MISSING, "--to", "udp:127.0.0.1:9"], [st.just([])]),
     "armband record": (["armband", "--synthetic", "rest", "--record", "x.csv"], [

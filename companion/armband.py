@@ -51,7 +51,8 @@ class ArmbandSample:
 RECORD_FIELDS = ("t", "q", "gyro", "accel", "emg", "pose")
 CSV_HEADER = ("t", "qw", "qx", "qy", "qz", "gx", "gy", "gz", "ax", "ay", "az",
               *(f"emg{i}" for i in range(EMG_CHANNELS)), "pose")
-_CSV_GROUPS = (("q", CSV_HEADER[1:5]), ("gyro", CSV_HEADER[5:8]), ("accel", CSV_HEADER[8:11]))
+_CSV_GROUPS = (("q", CSV_HEADER[1:5]), ("gyro", CSV_HEADER[5:8]), ("accel", CSV_HEADER[8:11]),
+               ("emg", CSV_HEADER[11:11 + EMG_CHANNELS]))
 _DIGITS = 6  # decimals written for t, q, gyro and accel (us, 1e-6)
 Q_NORM_TOLERANCE = 0.1  # a record's q must have norm 1 +/- this
 Q_NORM_KEEP = 1e-5  # ... and is normalised when further than this from 1 (6 decimals stay within it, so
@@ -154,12 +155,6 @@ def _csv_row_to_record(row: dict) -> dict:
             if not all(cells):
                 raise ValueError(f"{name}: columns {', '.join(columns)} must all be filled or all empty")
             record[name] = [_csv_cell_number(c, col) for c, col in zip(cells, columns)]
-    emg_columns = CSV_HEADER[11:11 + EMG_CHANNELS]
-    cells = [text[c] for c in emg_columns]
-    if any(cells):
-        if not all(cells):
-            raise ValueError("emg: columns emg0..emg7 must all be filled or all empty")
-        record["emg"] = [_csv_cell_number(c, col) for c, col in zip(cells, emg_columns)]
     if text["pose"]:
         record["pose"] = _csv_cell_number(text["pose"], "pose")
     return record
@@ -170,7 +165,6 @@ def _record_to_csv_row(record: dict) -> list[str]:
     for name, columns in _CSV_GROUPS:
         value = record.get(name)
         cells += [repr(c) for c in value] if value is not None else [""] * len(columns)
-    cells += [str(e) for e in record["emg"]]
     cells.append(str(record["pose"]))
     return cells
 

@@ -47,7 +47,7 @@ def armband_address(text: str) -> tuple[str, int]:
 class ArmbandLink(asyncio.DatagramProtocol):
     def __init__(self, vehicle):
         self._vehicle = vehicle if callable(vehicle) else (lambda: vehicle)
-        self._attitudes: dict = {}  # one filter per vehicle (a restart builds a new vehicle)
+        self._attitude: tuple | None = None  # (vehicle, its ArmbandAttitude): a restart's new vehicle gets its own
         self.transport = None
         self.received = self.fed = self.rejected = self.stale = self.waiting = 0
         self.last_error: str | None = None
@@ -69,11 +69,9 @@ class ArmbandLink(asyncio.DatagramProtocol):
         if last is not None and sample.t <= last and last - sample.t < NEW_STREAM_GAP:
             self.stale += 1
             return
-        attitude = self._attitudes.get(id(vehicle))
-        if attitude is None:
-            self._attitudes = {id(vehicle): ArmbandAttitude(vehicle.params)}  # the old vehicle's goes
-            attitude = self._attitudes[id(vehicle)]
-        sample = attitude.fill(sample)
+        if self._attitude is None or self._attitude[0] is not vehicle:
+            self._attitude = (vehicle, ArmbandAttitude(vehicle.params))  # reads ARM_* live
+        sample = self._attitude[1].fill(sample)
         self._last_t = None if sample is None else sample.t
         if sample is None:
             self.waiting += 1

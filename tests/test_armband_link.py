@@ -248,3 +248,32 @@ def test_a_recording_converts_between_formats(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "wrote" in out.stdout and "1800 samples" in out.stdout
     assert load_samples(tmp_path / "loops.csv") == load_samples(RECORDINGS / "loops.jsonl")
+
+
+def test_arm_parameters_are_set_over_mavlink_and_act_on_the_raw_imu_filter(onboard):
+    """ARM_ACC_KP 0 leaves the forearm's roll to the gyro alone: a gyro bias then tilts the estimate."""
+    from companion.armband import ArmbandSample
+    from missions.armband_script import raw_imu
+    bias = 0.05  # rad/s on the forearm's x (roll)
+    truth = synthetic_samples("noise off; rest for 3")
+    raw = [ArmbandSample(s.t, None, (s.gyro[0] + bias, *s.gyro[1:]), s.accel, s.emg, s.pose) for s in raw_imu(truth)]
+    link, address = onboard.process.armband, onboard.process.armband.address
+
+    def final_roll_deg(offset: float) -> float:
+        before = link.fed
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            for s in raw:
+                sock.sendto(encode_datagram(ArmbandSample(s.t + offset, None, s.gyro, s.accel, s.emg, s.pose)),
+                            address)
+        wait_for(lambda: link.fed - before == len(raw), what="every datagram fed")
+        return abs(euler_zyx(latest(onboard)[1].q)[0]) * 57.29578
+
+    corrected = final_roll_deg(0.0)
+    gcs = MiniGcs(onboard.port)
+    try:
+        gcs.connect()
+        assert gcs.param_set("ARM_ACC_KP", 0.0).param_value == 0.0
+    finally:
+        gcs.close()
+    uncorrected = final_roll_deg(100.0)  # 100 s later: the gap is not integrated, the filter goes on
+    assert corrected < 3.0 and uncorrected > 7.0  # 3 s x 0.05 rad/s = 8.6 deg of drift

@@ -246,6 +246,14 @@ def test_bad_records_give_a_one_line_reason(record, message):
     assert "\n" not in str(info.value)
 
 
+def test_emg_range_is_the_bands_signed_8_bit_not_the_printed_one():
+    """docs/thesis.md S5 item 8: the thesis prints [-127, 128]; a signed 8-bit channel is -128..127."""
+    low = {"t": 0, "q": [1, 0, 0, 0], "emg": [-128] * 8}
+    assert sample_from_record(low).emg == (-128,) * 8  # the printed range would refuse it
+    with pytest.raises(ValueError, match="emg must be 8 integers in -128..127"):
+        sample_from_record({"t": 0, "q": [1, 0, 0, 0], "emg": [128] + [0] * 7})  # ... and take this
+
+
 def test_bad_datagrams_give_a_one_line_reason():
     for data, message in ((b"\xff\xfe", "not a JSON record"), (b"{", "not a JSON record"), (b"7", "JSON object")):
         with pytest.raises(ValueError, match=message):

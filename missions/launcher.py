@@ -5,9 +5,10 @@
 
 Ports follow PX4 SITL: every vehicle sends to one ground-station port (default UDP 14550, told
 apart by system id, as QGroundControl expects) and vehicle i to an offboard/API port 14540 + i;
-the simulator serves vehicle i on TCP 4560 + i; companion i listens for armband datagrams on
-UDP 127.0.0.1:14650 + i (`armband=False`: no armband socket). A base of 0 / None picks free
-ports instead (tests, demo).
+the simulator serves vehicle i on TCP 4560 + i. A base of 0 / None picks free ports instead
+(tests, demo). Companion i listens for armband datagrams on UDP 127.0.0.1:armband_base + i, free
+ports by default (`quatstack up` asks for 14650; `armband=False`: no armband socket), so that
+launches side by side never meet on a fixed armband port.
 Children are started with this Python; stopping (or a crash of any child) stops them all.
 
 Logs: each child writes to its own file in the state directory (sitl.log, companion-sysN.log),
@@ -105,7 +106,7 @@ class Launch:
                  gcs_port: int | None = 14550, api_base: int | None = 14540, sim_base: int = 4560,
                  state_root: str | Path | None = None, truth_dir: str | Path | None = None,
                  extra_links: list[str] = (), quiet: bool = True, duration: float | None = None,
-                 cpus=None, sim_cpus=None, armband_base: int | None = 14650, armband: bool = True):
+                 cpus=None, sim_cpus=None, armband_base: int | None = None, armband: bool = True):
         self.path = resolve_scenario_path(scenario)
         self.scenario = load_scenario(self.path)  # fail early, with the loader's one-line errors
         self.speed, self.realtime = speed, realtime

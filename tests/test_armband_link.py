@@ -277,3 +277,16 @@ def test_arm_parameters_are_set_over_mavlink_and_act_on_the_raw_imu_filter(onboa
         gcs.close()
     uncorrected = final_roll_deg(100.0)  # 100 s later: the gap is not integrated, the filter goes on
     assert corrected < 3.0 and uncorrected > 7.0  # 3 s x 0.05 rad/s = 8.6 deg of drift
+
+
+def test_launches_side_by_side_get_armband_ports_of_their_own(tmp_path):
+    """Launch's default is free armband ports (only `quatstack up` asks for 14650): two at once both run."""
+    from missions.launcher import Launch
+    with Launch("demo_field", gcs_port=None, api_base=None, sim_base=0, state_root=tmp_path / "a") as a, \
+            Launch("demo_field", gcs_port=None, api_base=None, sim_base=0, state_root=tmp_path / "b") as b:
+        assert a.armband_ports != b.armband_ports
+        for launch in (a, b):
+            log = launch.state_root / "companion-sys1.log"
+            wait_for(lambda: "armband: listening" in log.read_text() or not launch.alive(), 30.0, "listening")
+            assert launch.alive(), launch.exited()
+            assert f"127.0.0.1:{launch.armband_ports[0]}" in log.read_text()

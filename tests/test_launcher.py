@@ -110,7 +110,8 @@ def test_up_reports_a_bad_cpu_list_in_one_line():
 
 # ------------------------------------------------------------------ `quatstack up` as a user runs it
 
-UP = [sys.executable, "-m", "missions.cli", "up", "hover", "--gcs-port", "0", "--api-port", "0", "--sim-port", "0"]
+UP = [sys.executable, "-m", "missions.cli", "up", "hover", "--gcs-port", "0", "--api-port", "0", "--sim-port", "0",
+      "--armband-port", "0"]
 
 
 def wait_for_text(path: Path, text: str, proc, seconds: float = 60.0) -> str:

@@ -161,6 +161,7 @@ def test_comments_semicolons_and_lines_mix():
     ("up_down_up for 2", "up_down_up takes no 'for SECONDS'"),
     ("noise maybe", "noise 'maybe': expected on or off"),
     ("rest for 3; at 1", "at 1: the script is already at 3 s"),
+    ("at -1", "at -1: the time must be >= 0 s"),
     ("silence", "expected silence SECONDS"),
     ("rest for nan", "'nan' is not a finite number"),
 ])
@@ -218,9 +219,11 @@ def test_record_round_trip_and_datagram():
     assert "q" not in sample_to_record(imu_only) and sample_from_record(sample_to_record(imu_only)) == imu_only
 
 
-def test_a_record_needs_only_t_and_q():
-    s = sample_from_record({"t": 0, "q": [2, 0, 0, 0.0]} | {"q": [0.99, 0, 0, 0]})
+def test_a_record_needs_only_t_and_q_and_q_is_normalised():
+    s = sample_from_record({"t": 0, "q": [0.99, 0, 0, 0]})
     assert s.q == (1.0, 0.0, 0.0, 0.0) and s.emg == (0,) * 8 and s.pose == POSE_REST
+    nearly = (0.707107, 0.707107, 0.0, 0.0)  # a unit q written with 6 decimals: kept as written
+    assert sample_from_record({"t": 0, "q": list(nearly)}).q == nearly
 
 
 @pytest.mark.parametrize("record, message", [
@@ -241,6 +244,14 @@ def test_bad_records_give_a_one_line_reason(record, message):
     with pytest.raises(ValueError, match=message) as info:
         sample_from_record(record)
     assert "\n" not in str(info.value)
+
+
+def test_emg_range_is_the_bands_signed_8_bit_not_the_printed_one():
+    """docs/thesis.md S5 item 8: the thesis prints [-127, 128]; a signed 8-bit channel is -128..127."""
+    low = {"t": 0, "q": [1, 0, 0, 0], "emg": [-128] * 8}
+    assert sample_from_record(low).emg == (-128,) * 8  # the printed range would refuse it
+    with pytest.raises(ValueError, match="emg must be 8 integers in -128..127"):
+        sample_from_record({"t": 0, "q": [1, 0, 0, 0], "emg": [128] + [0] * 7})  # ... and take this
 
 
 def test_bad_datagrams_give_a_one_line_reason():
@@ -287,6 +298,19 @@ def test_bad_files_name_file_and_line(tmp_path, name, text, message):
     (tmp_path / name).write_text(text)
     with pytest.raises(ValueError, match=message):
         load_samples(tmp_path / name)
+
+
+def test_the_documented_record_reads():
+    import json
+    import re
+    from missions.armband_script import RECORDINGS
+    doc = (RECORDINGS.parents[1] / "docs" / "GESTURES.md").read_text()
+    (text,) = re.findall(r"```json\n(.*?)```", doc, re.S)
+    s = sample_from_record(json.loads(text))
+    assert s.t == 12.34 and s.pose == POSE_REST and s.gyro is None
+    assert angles(s)[1] == pytest.approx(10.0, abs=1e-3)  # the hand 10 deg down
+    assert "t,qw,qx,qy,qz,gx,gy,gz,ax,ay,az,emg0,emg1,emg2,emg3,emg4,emg5,emg6,emg7,pose" in doc
+    assert ",".join(CSV_HEADER) in doc
 
 
 def test_missing_file_is_a_one_line_error(tmp_path):

@@ -194,3 +194,99 @@ def test_up_without_armband_opens_no_socket(tmp_path):
         log = tmp_path / "state" / "companion-sys1.log"
         wait_for(lambda: "controller" in log.read_text(), 30.0, "the companion started")
         assert "armband" not in log.read_text()
+
+
+# ------------------------------------------------------------------ the sender alone
+def test_progress_bar_on_a_terminal_only():
+    import fcntl
+    import pty
+    import struct
+    import termios
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
+        sink.bind(("127.0.0.1", 0))
+        argv = [sys.executable, "-m", "missions.cli", "armband", "--synthetic", "rest for 1", "--to",
+                f"udp:127.0.0.1:{sink.getsockname()[1]}", "--speed", "4"]
+        master, slave = pty.openpty()
+        fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))  # a 100-column terminal
+        proc = subprocess.Popen(argv, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=slave)
+        os.close(slave)
+        shown = b""
+        while True:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:  # the terminal closed: the process is gone
+                break
+            if not chunk:
+                break
+            shown += chunk
+        os.close(master)
+        assert proc.wait(30) == 0
+        piped = quatstack(*argv[3:])
+    assert b"armband" in shown and b"100%" in shown and b"| 1.0/1.0 s" in shown  # the bar, at its end
+    assert piped.returncode == 0 and piped.stderr == ""  # not a terminal: no bar
+
+
+def test_loop_sends_again_with_increasing_times_until_ctrl_c():
+    import signal
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sink:
+        sink.bind(("127.0.0.1", 0))
+        proc = subprocess.Popen([sys.executable, "-m", "missions.cli", "armband", "--synthetic", "rest for 0.2",
+                                 "--to", f"udp:127.0.0.1:{sink.getsockname()[1]}", "--loop", "--speed", "2"],
+                                cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        sink.settimeout(30)
+        times = [decode_datagram(sink.recv(65536)).t for _ in range(25)]  # two and a half passes of 10
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and "Traceback" not in err
+    assert times == pytest.approx([0.02 * i for i in range(25)])  # the second pass goes on from 0.2 s
+
+
+def test_a_recording_converts_between_formats(tmp_path):
+    from companion.armband import load_samples
+    from missions.armband_script import RECORDINGS
+    out = quatstack("armband", "--replay", str(RECORDINGS / "loops.jsonl"), "--record", str(tmp_path / "loops.csv"))
+    assert out.returncode == 0, out.stderr
+    assert "wrote" in out.stdout and "1800 samples" in out.stdout
+    assert load_samples(tmp_path / "loops.csv") == load_samples(RECORDINGS / "loops.jsonl")
+
+
+def test_arm_parameters_are_set_over_mavlink_and_act_on_the_raw_imu_filter(onboard):
+    """ARM_ACC_KP 0 leaves the forearm's roll to the gyro alone: a gyro bias then tilts the estimate."""
+    from companion.armband import ArmbandSample
+    from missions.armband_script import raw_imu
+    bias = 0.05  # rad/s on the forearm's x (roll)
+    truth = synthetic_samples("noise off; rest for 3")
+    raw = [ArmbandSample(s.t, None, (s.gyro[0] + bias, *s.gyro[1:]), s.accel, s.emg, s.pose) for s in raw_imu(truth)]
+    link, address = onboard.process.armband, onboard.process.armband.address
+
+    def final_roll_deg(offset: float) -> float:
+        before = link.fed
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            for s in raw:
+                sock.sendto(encode_datagram(ArmbandSample(s.t + offset, None, s.gyro, s.accel, s.emg, s.pose)),
+                            address)
+        wait_for(lambda: link.fed - before == len(raw), what="every datagram fed")
+        return abs(euler_zyx(latest(onboard)[1].q)[0]) * 57.29578
+
+    corrected = final_roll_deg(0.0)
+    gcs = MiniGcs(onboard.port)
+    try:
+        gcs.connect()
+        assert gcs.param_set("ARM_ACC_KP", 0.0).param_value == 0.0
+    finally:
+        gcs.close()
+    uncorrected = final_roll_deg(100.0)  # 100 s later: the gap is not integrated, the filter goes on
+    assert corrected < 3.0 and uncorrected > 7.0  # 3 s x 0.05 rad/s = 8.6 deg of drift
+
+
+def test_launches_side_by_side_get_armband_ports_of_their_own(tmp_path):
+    """Launch's default is free armband ports (only `quatstack up` asks for 14650): two at once both run."""
+    from missions.launcher import Launch
+    with Launch("demo_field", gcs_port=None, api_base=None, sim_base=0, state_root=tmp_path / "a") as a, \
+            Launch("demo_field", gcs_port=None, api_base=None, sim_base=0, state_root=tmp_path / "b") as b:
+        assert a.armband_ports != b.armband_ports
+        for launch in (a, b):
+            log = launch.state_root / "companion-sys1.log"
+            wait_for(lambda: "armband: listening" in log.read_text() or not launch.alive(), 30.0, "listening")
+            assert launch.alive(), launch.exited()
+            assert f"127.0.0.1:{launch.armband_ports[0]}" in log.read_text()

@@ -54,8 +54,9 @@ PIROUETTE_PARAMS = [
           "(chosen; the torque need may raise it)", min=0.0, max=2.0),
     Param("PIR_TRQ_MARGIN", 1.5, "", "collective kept for the pitch torque: this many times the "
           "least that makes the feed-forward torque J_y theta'' (chosen)", min=1.0, max=5.0),
-    Param("PIR_CLIMB_GAIN", 1.0, "", "climb speed before the loops, share of half the vertical speed "
-          "the loops spend (1: they end at about their starting height; 0: no climb)", min=0.0, max=2.0),
+    Param("PIR_CLIMB_GAIN", 1.1, "", "climb speed before the loops, share of half the vertical speed "
+          "the loops are predicted to spend (1: they end at about their starting height; 0: no climb; "
+          "chosen 1.1: flown loops, lagging their reference, spend a little more)", min=0.0, max=2.0),
     Param("PIR_RET_ACC", 1.0, "m/s^2", "peak acceleration of the move back to the starting point "
           "(chosen)", min=0.05, max=20.0),
     Param("PIR_DIR", 1, "", "1: nose down first (positive pitch about body y); -1: nose up first",
@@ -249,7 +250,8 @@ class Pirouette:
         w, _, _, z = self.q_z
         self.forward = (w * w - z * z, 2.0 * w * z, 0.0)  # rotate(q_z, e_x)
         # the loops change the velocity by dv (in the loop plane: forward, up); the climb banks
-        # -dv / 2, so they end with +dv / 2: as fast down as they began up, at about the same height
+        # -k dv / 2: with k = 1 they end with +dv / 2, as fast down as they began up, at about the
+        # same height (k > 1: a margin for the loops as flown, which spend a little more)
         self._table = self._predict_loop()
         dv_f, dv_z = self._table[-1][2:]
         k = -0.5 * p["PIR_CLIMB_GAIN"]

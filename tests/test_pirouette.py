@@ -23,7 +23,7 @@ from conftest import model
 
 AIRFRAMES = {"ardrone2": "pirouette_ardrone2", "crazyflie": "pirouette_crazyflie", "px4_x500": "pirouette_x500"}
 # m below the starting height, the bound docs/GESTURES.md and docs/BENCHMARKS.md state (bench/pirouette.py)
-ALTITUDE_BOUND = {"ardrone2": 1.0, "crazyflie": 0.75, "px4_x500": 0.25}
+ALTITUDE_BOUND = {"ardrone2": 0.25, "crazyflie": 0.25, "px4_x500": 0.10}
 START = VehicleState((1.0, -2.0, 3.0))
 DT = 0.002
 
@@ -179,12 +179,13 @@ def test_each_airframe_flies_exactly_n_loops_within_its_altitude_bound_and_hover
     assert np.min(np.sum(q_d[1:] * q_d[:-1], axis=1)) > 0.95
 
 
-@pytest.mark.parametrize("controller", ["passivity", "energy", "bounded", "sliding_mode", "geometric"])
-def test_other_quaternion_and_geometric_controllers_fly_three_loops(controller):
+@pytest.mark.parametrize("controller, slack", [("passivity", 0.0), ("energy", 0.0), ("bounded", 0.0),
+                                               ("geometric", 0.0), ("sliding_mode", 0.5)])
+def test_other_quaternion_and_geometric_controllers_fly_three_loops(controller, slack):
     for airframe in AIRFRAMES:
         _, log, m = fly_pirouette(airframe, 3, controller)
         assert not m["crashed"] and count_loops(attitudes(log)[log["t"] >= 3.0]) == 3
-        assert altitude_loss(log, 3.0, log["t"][-1]) < ALTITUDE_BOUND[airframe] + 0.5
+        assert altitude_loss(log, 3.0, log["t"][-1]) < ALTITUDE_BOUND[airframe] + slack
         assert abs(log["p_z"][-1] - 3.0) < 0.1
 
 

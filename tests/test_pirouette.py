@@ -144,10 +144,11 @@ def test_a_modes_parameters_may_be_passed_whole():
         pirouette_params({"PIR_RATE_MAXX": 400.0})
 
 
-def fly_pirouette(airframe, loops, controller=None, seed=None):
+def fly_pirouette(airframe, loops, controller=None, seed=None, **params):
     scenario = load_scenario(AIRFRAMES[airframe])
     (vehicle,) = scenario.vehicles
     vehicle.trajectory = {**vehicle.trajectory, "loops": loops}
+    vehicle.params = {**(vehicle.params or {}), **params}
     if controller is not None:
         vehicle.controller = controller
     if seed is not None:
@@ -177,6 +178,15 @@ def test_each_airframe_flies_exactly_n_loops_within_its_altitude_bound_and_hover
     # the attitude reference the controller flew never changed sign (q_d . q_d_prev near 1 every tick)
     q_d = attitudes(log, "ref_")
     assert np.min(np.sum(q_d[1:] * q_d[:-1], axis=1)) > 0.95
+
+
+@pytest.mark.parametrize("airframe", AIRFRAMES)
+def test_with_the_position_loop_at_50_hz_as_a_mode_flies_them(airframe):
+    # the reference is sampled every 20 ms and extrapolated in between (q by w, thrust held)
+    _, log, m = fly_pirouette(airframe, 3, LOOP_POS_HZ=50.0)
+    assert not m["crashed"] and count_loops(attitudes(log)[log["t"] >= 3.0]) == 3
+    assert altitude_loss(log, 3.0, log["t"][-1]) < ALTITUDE_BOUND[airframe]
+    assert math.dist((log["p_x"][-1], log["p_y"][-1], log["p_z"][-1]), (0.0, 0.0, 3.0)) < 0.1
 
 
 @pytest.mark.parametrize("controller, slack", [("passivity", 0.0), ("energy", 0.0), ("bounded", 0.0),

@@ -205,13 +205,17 @@ def test_the_euler_baseline_cannot_fly_them():
     assert m["crashed"] or count_loops(attitudes(log)[log["t"] >= 3.0]) != 1 or abs(log["p_z"][-1] - 3.0) > 0.5
 
 
-def test_a_steady_wind_does_not_break_them():
-    # 3 m/s of wind from the side and behind: the brake and the return fly on position, the loops
-    # on attitude; the vehicle still flies all three loops and comes back over the start
+@pytest.mark.parametrize("case", ["wind", "heading"])
+def test_a_steady_wind_or_another_heading_does_not_break_them(case):
+    # wind: 3 m/s from the side and behind (the brake and the return fly on position, the loops on
+    # attitude); heading: loops facing 120 deg, the vehicle starting at 0 deg
     for airframe in ("ardrone2", "px4_x500"):
         scenario = load_scenario(AIRFRAMES[airframe])
         (vehicle,) = scenario.vehicles
-        scenario.wind = {**scenario.wind, "mean": (3.0, 1.0, 0.0)}
+        if case == "wind":
+            scenario.wind = {**scenario.wind, "mean": (3.0, 1.0, 0.0)}
+        else:
+            vehicle.trajectory = {**vehicle.trajectory, "yaw_deg": 120.0}
         scenario.duration = 20.0
         result = run_scenario(scenario)
         (log,) = result.logs.values()

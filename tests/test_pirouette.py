@@ -23,7 +23,7 @@ from conftest import model
 
 AIRFRAMES = {"ardrone2": "pirouette_ardrone2", "crazyflie": "pirouette_crazyflie", "px4_x500": "pirouette_x500"}
 # m below the starting height, the bound docs/GESTURES.md and docs/BENCHMARKS.md state (bench/pirouette.py)
-ALTITUDE_BOUND = {"ardrone2": 1.0, "crazyflie": 0.75, "px4_x500": 0.25}
+ALTITUDE_BOUND = {"ardrone2": 0.25, "crazyflie": 0.25, "px4_x500": 0.10}
 START = VehicleState((1.0, -2.0, 3.0))
 DT = 0.002
 
@@ -144,10 +144,11 @@ def test_a_modes_parameters_may_be_passed_whole():
         pirouette_params({"PIR_RATE_MAXX": 400.0})
 
 
-def fly_pirouette(airframe, loops, controller=None, seed=None):
+def fly_pirouette(airframe, loops, controller=None, seed=None, **params):
     scenario = load_scenario(AIRFRAMES[airframe])
     (vehicle,) = scenario.vehicles
     vehicle.trajectory = {**vehicle.trajectory, "loops": loops}
+    vehicle.params = {**(vehicle.params or {}), **params}
     if controller is not None:
         vehicle.controller = controller
     if seed is not None:
@@ -179,12 +180,22 @@ def test_each_airframe_flies_exactly_n_loops_within_its_altitude_bound_and_hover
     assert np.min(np.sum(q_d[1:] * q_d[:-1], axis=1)) > 0.95
 
 
-@pytest.mark.parametrize("controller", ["passivity", "energy", "bounded", "sliding_mode", "geometric"])
-def test_other_quaternion_and_geometric_controllers_fly_three_loops(controller):
+@pytest.mark.parametrize("airframe", AIRFRAMES)
+def test_with_the_position_loop_at_50_hz_as_a_mode_flies_them(airframe):
+    # the reference is sampled every 20 ms and extrapolated in between (q by w, thrust held)
+    _, log, m = fly_pirouette(airframe, 3, LOOP_POS_HZ=50.0)
+    assert not m["crashed"] and count_loops(attitudes(log)[log["t"] >= 3.0]) == 3
+    assert altitude_loss(log, 3.0, log["t"][-1]) < ALTITUDE_BOUND[airframe]
+    assert math.dist((log["p_x"][-1], log["p_y"][-1], log["p_z"][-1]), (0.0, 0.0, 3.0)) < 0.1
+
+
+@pytest.mark.parametrize("controller, slack", [("passivity", 0.0), ("energy", 0.0), ("bounded", 0.0),
+                                               ("geometric", 0.0), ("sliding_mode", 0.5)])
+def test_other_quaternion_and_geometric_controllers_fly_three_loops(controller, slack):
     for airframe in AIRFRAMES:
         _, log, m = fly_pirouette(airframe, 3, controller)
         assert not m["crashed"] and count_loops(attitudes(log)[log["t"] >= 3.0]) == 3
-        assert altitude_loss(log, 3.0, log["t"][-1]) < ALTITUDE_BOUND[airframe] + 0.5
+        assert altitude_loss(log, 3.0, log["t"][-1]) < ALTITUDE_BOUND[airframe] + slack
         assert abs(log["p_z"][-1] - 3.0) < 0.1
 
 
@@ -194,13 +205,17 @@ def test_the_euler_baseline_cannot_fly_them():
     assert m["crashed"] or count_loops(attitudes(log)[log["t"] >= 3.0]) != 1 or abs(log["p_z"][-1] - 3.0) > 0.5
 
 
-def test_a_steady_wind_does_not_break_them():
-    # 3 m/s of wind from the side and behind: the brake and the return fly on position, the loops
-    # on attitude; the vehicle still flies all three loops and comes back over the start
+@pytest.mark.parametrize("case", ["wind", "heading"])
+def test_a_steady_wind_or_another_heading_does_not_break_them(case):
+    # wind: 3 m/s from the side and behind (the brake and the return fly on position, the loops on
+    # attitude); heading: loops facing 120 deg, the vehicle starting at 0 deg
     for airframe in ("ardrone2", "px4_x500"):
         scenario = load_scenario(AIRFRAMES[airframe])
         (vehicle,) = scenario.vehicles
-        scenario.wind = {**scenario.wind, "mean": (3.0, 1.0, 0.0)}
+        if case == "wind":
+            scenario.wind = {**scenario.wind, "mean": (3.0, 1.0, 0.0)}
+        else:
+            vehicle.trajectory = {**vehicle.trajectory, "yaw_deg": 120.0}
         scenario.duration = 20.0
         result = run_scenario(scenario)
         (log,) = result.logs.values()

@@ -219,7 +219,7 @@ def test_armband_key_is_checked():
 
 
 # the AR.Drone 2's stated bound on the altitude the loops lose (docs/GESTURES.md, Pirouettes)
-LOSS_BOUND = 1.0
+LOSS_BOUND = 0.25
 
 
 def test_loops_recording_flies_three_two_one_loops_and_returns_to_hover():
@@ -270,3 +270,18 @@ def test_the_thesis_style_figures_draw_from_a_gesture_log(tmp_path):
                "emg": plots.emg_figure(log, 300.0), "loops": plots.loops_figure(log, 20.0)}
     for name, fig in figures.items():
         assert plots.save(fig, tmp_path / f"{name}.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("rest,flown", [(6.0, 5), (0.5, 3)])
+def test_a_sequence_during_the_way_back_waits_for_the_hover_one_during_the_loops_is_refused(rest, flown):
+    store = {}
+    script = UNLOCK + f"; rest for 1; double_tap; down_up_down; rest for {rest}; double_tap; up_down_up; rest for 14"
+    _, log = fly(script, 34.0, params={"GST_ALT": 3.0}, on_tick=keep_pilots(store))
+    t, said = log["t"], texts(store["pilot"])
+    done = t[1:][np.diff(log["tm_GST_DONE"]) > 0]
+    assert log["tm_GST_DONE"][-1] == flown
+    if flown == 5:  # recognised on the way back: flown the tick the first loops are over
+        asked = t[1:][np.diff(log["tm_GST_LOOPS"]) != 0]
+        assert asked[1] - done[0] < 0.01 and "Gesture loops denied: already looping" not in said
+    else:
+        assert "Gesture loops denied: already looping" in said

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from companion.armband import POSE_DOUBLE_TAP, POSE_UNKNOWN
 from companion.params import Param
@@ -35,6 +35,7 @@ LITERAL_LIMIT = math.radians(15.0)  # S5 item 1: the text's theta_lim = phi_lim 
 # sequence states (telemetry GST_SEQ)
 SEQ_IDLE, SEQ_WAIT, SEQ_GESTURE, SEQ_DONE, SEQ_FAILED = range(5)
 SEQ_WORDS = ("idle", "waiting (L_t1)", "gesture (L_t2)", "recognised", "failed")
+RHO_UNASSIGNED = 99  # rho of a pattern Table 4.1 does not list (coherent reading)
 
 PARAMS = [
     Param("GST_THETA_MAX", 15.0, "deg", "gesture: largest pitch reference theta_max (4.4); chosen: the 15 deg "
@@ -267,7 +268,7 @@ class SequenceClassifier:
             self.rho = rho_literal(episodes)  # (4.13)
         else:
             patterns = {(): 0, (1, -1, 1): 2, (-1, 1, -1): -2}
-            self.rho = patterns.get(tuple(episodes), 99)
+            self.rho = patterns.get(tuple(episodes), RHO_UNASSIGNED)
         loops = table_4_1(self.rho, self.literal)
         self.state = SEQ_DONE if loops else SEQ_FAILED
         return loops
@@ -292,7 +293,6 @@ class GestureOutput:
     rho: int = 0
     loops: int = 0  # loops asked for at this sample (0: none)
     failed: bool = False  # a sequence failed at this sample (hover)
-    extra: dict = field(default_factory=dict)
 
 
 class GestureLaw:
@@ -338,7 +338,8 @@ class GestureLaw:
     def lose(self) -> GestureOutput:
         """No data (GST_TIMEOUT) or band off: locked, level, the heading held."""
         self.lock.lose()
-        self.sequence.state = SEQ_IDLE if self.sequence.state in (SEQ_WAIT, SEQ_GESTURE) else self.sequence.state
+        if self.sequence.state in (SEQ_WAIT, SEQ_GESTURE):  # a sequence under way is dropped
+            self.sequence.state = SEQ_IDLE
         return self._emit(0.0, 0.0, self.psi_r, self.out.phi_m, self.out.theta_m, self.out.psi_m,
                           locked=True)
 

@@ -100,7 +100,8 @@ def test_band_silent_past_timeout_locks_level_holds_yaw_and_position():
     assert np.all(np.abs(psi[after] - 60.0) < 3.0)  # the heading held
     late = t > t[-1] - 1.0
     speed = np.hypot(log["v_x"][late], log["v_y"][late])
-    assert np.hypot(log["v_x"], log["v_y"])[before].max() > 0.5 and speed.max() < 0.1  # stopped at a point, not drifting on
+    assert np.hypot(log["v_x"], log["v_y"])[before].max() > 0.5  # flying when the band went silent
+    assert speed.max() < 0.1  # stopped at a point, not drifting on
     assert np.ptp(log["p_x"][late]) < 0.1
 
 

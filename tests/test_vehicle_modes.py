@@ -72,8 +72,8 @@ def test_params_are_named_documented_and_do_not_clash_with_onboard():
         # COM_ and BAT_: PX4's own names of the battery failsafe, which QGroundControl's safety page edits;
         # TH_: the THROW mode's (its toss law's and launch detector's); TB_: its baseline law's;
         # GST_: the GESTURE mode's, PIR_: its pirouettes', ARM_: the armband attitude filter's
-        assert p.name.split("_")[0] in ("VEH", "MIS", "NAV", "FS", "LOOP", "CAL", "COM", "BAT", "TH", "TB", "GST", "ARM",
-                                        "PIR"), p.name
+        assert p.name.split("_")[0] in ("VEH", "MIS", "NAV", "FS", "LOOP", "CAL", "COM", "BAT", "TH", "TB",
+                                        "GST", "ARM", "PIR"), p.name
         assert len(p.name) <= 16 and p.doc
         p.check(p.default)
 

@@ -1,7 +1,9 @@
-"""Reference generators: time (and the vehicle's estimate, for look-at yaw) -> Reference.
+"""Reference generators: time (and the vehicle's estimate, for look-at yaw and pirouettes) -> Reference.
 
 Pure logic: `sample(t, state)` takes the time it is given; the only memory is the previous
-yaw quaternion, kept so that the heading reference stays sign-continuous through full turns.
+yaw quaternion, kept so that the heading reference stays sign-continuous through full turns,
+and a pirouette's plan (started from the estimate at its start, its recovery from the estimate
+at the loops' end).
 """
 
 from __future__ import annotations

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 
 from companion import gesture
+from companion.pirouette import PIROUETTE_PARAMS, Pirouette
 from companion.armband import POSE_UNKNOWN
 from companion.control.base import Reference
 from companion.modes.base import Mode
@@ -46,20 +47,6 @@ MAV_CMD_USER_1 = 31010
 ARMBAND, JOYSTICK = "armband", "manual_control"
 G = 9.81
 MIN_COS_TILT = 0.5  # the vertical channel's 1/cos(tilt) stops growing past 60 deg of tilt
-
-
-def _pirouette():
-    """companion/pirouette.py's Pirouette, or None when it is not installed."""
-    try:
-        from companion import pirouette
-    except ImportError:
-        return None
-    return pirouette
-
-
-def _pirouette_params() -> list:
-    module = _pirouette()
-    return list(getattr(module, "PIROUETTE_PARAMS", [])) if module is not None else []
 
 
 MODE_PARAMS = [
@@ -93,7 +80,7 @@ class Gesture(Mode):
     INPUTS = {ARMBAND: "GST_TIMEOUT", JOYSTICK: "GST_JOY_TOUT"}
     TELEMETRY = ("GST_LOCK", "GST_OVR", "GST_THM", "GST_PHM", "GST_PSM", "GST_THR", "GST_PHR", "GST_PSR",
                  "GST_EMG", "GST_GRIP", "GST_SEQ", "GST_RHO", "GST_LOOPS", "GST_DONE")
-    PARAMS = [*gesture.PARAMS, *MODE_PARAMS, *_pirouette_params()]
+    PARAMS = [*gesture.PARAMS, *MODE_PARAMS, *PIROUETTE_PARAMS]
 
     def __init__(self, ctx):
         super().__init__(ctx)
@@ -236,12 +223,9 @@ class Gesture(Mode):
         ctx = self.ctx
         if self.pirouette is not None:
             return "Gesture loops denied: already looping"
-        module = _pirouette()
-        if module is None:
-            return "Gesture loops denied: companion/pirouette.py is not installed"
         psi = self.law.psi_r if self.law is not None else heading(state.q)
         self.loops_start = (state.p[0], state.p[1], self.z_hold)
-        self.pirouette = module.Pirouette(ctx.model, ctx.params, loops, t, state, psi)
+        self.pirouette = Pirouette(ctx.model, ctx.params, loops, t, state, psi)
         self.loops_asked = loops
         ctx.text(Severity.INFO, f"Gesture: {loops} loop{'s' if loops > 1 else ''}")
         return None

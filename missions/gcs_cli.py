@@ -25,6 +25,7 @@ from vocabulary.connections import GRAMMAR as CONNECTION_GRAMMAR
 # pymavlink is imported only when a gcs command runs, so that `quatstack run` starts fast;
 # this repeats missions.gcs_client's (a test checks that they agree)
 DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"
+MAV_CMD_USER_1 = 31010  # GESTURE's loops (companion/modes/gesture.py; a test checks they agree)
 MAVSDK_COMMANDS = ("upload", "download", "clear", "start", "arm", "disarm", "mode", "monitor")
 
 GCS_EPILOG = f"""\
@@ -122,6 +123,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    description="Land at the current position (MAV_CMD_NAV_LAND, position params NaN).")
     sub.add_parser("rtl", help="return to launch (MAV_CMD_NAV_RETURN_TO_LAUNCH)",
                    description="Return to the home position and land (MAV_CMD_NAV_RETURN_TO_LAUNCH).")
+
+    p = sub.add_parser("loops", help="fly N full pitch loops in GESTURE mode (MAV_CMD_USER_1)",
+                       description="Ask a vehicle flying in GESTURE mode for N (1, 2 or 3) full 360 deg pitch "
+                                   "loops, as the armband's loop sequences do (MAV_CMD_USER_1, param1 = N; "
+                                   "docs/GESTURES.md). The vehicle climbs, loops and hovers again where it "
+                                   "began; it refuses (with its reason) when not in GESTURE, not flying, still "
+                                   "climbing or already looping.")
+    p.add_argument("count", type=int, choices=(1, 2, 3), metavar="N", help="number of loops: 1, 2 or 3")
 
     p = sub.add_parser("mode", help="switch flight mode (MAV_CMD_DO_SET_MODE, PX4 custom modes)",
                        description="Switch the flight mode with MAV_CMD_DO_SET_MODE (param1 = custom mode "
@@ -241,6 +250,9 @@ def _run_pymavlink(args, mission) -> int:
         elif command == "rtl":
             gcs.rtl()
             _say("return to launch accepted")
+        elif command == "loops":
+            gcs.command(MAV_CMD_USER_1, (args.count,), name="USER_1 (GESTURE loops)")
+            _say(f"{args.count} loop{'s' if args.count > 1 else ''} accepted")
         elif command == "mode":
             name, confirmed = gcs.set_mode(args.name)
             _say(f"mode {name}" + (" (HEARTBEAT confirms)" if confirmed else

@@ -160,3 +160,28 @@ def test_mavproxy_scripted_session(tmp_path):
     finally:
         mp.close()
         h.stop()
+
+
+@pytest.mark.skipif(MAVPROXY is None, reason="mavproxy.py not installed")
+def test_mavproxy_flies_gesture_loops_by_user_1(tmp_path):
+    """MAVProxy selects GESTURE (`long DO_SET_MODE 1 14 0`), arms, and asks for two loops with
+    `long USER_1 2` (MAV_CMD_USER_1, docs/GESTURES.md); the vehicle flies them and says so."""
+    port = free_udp_port()
+    h = Harness(tmp_path / "state", airframe="ardrone2", params={"GST_ALT": 3.0},
+                links=[f"udpout:127.0.0.1:{port}"]).start()
+    mp = MavproxyProcess(port, tmp_path)
+    try:
+        mp.expect("Detected vehicle 1:1", 15.0)
+        mp.send("long USER_1 2", "USER_1: DENIED")  # not in GESTURE yet
+        mp.send("long DO_SET_MODE 1 14 0", "DO_SET_MODE: ACCEPTED")
+        mp.send("arm throttle", "COMPONENT_ARM_DISARM: ACCEPTED")
+        mp.expect("Gesture: at altitude", 30.0)
+        mp.send("long USER_1 2", "USER_1: ACCEPTED")
+        mp.expect("Gesture: 2 loops")
+        mp.expect("Gesture: loops done (2 in all), hovering", 30.0)
+        gesture = h.vehicle.manager.modes["GESTURE"]
+        assert gesture.loops_done == 2 and h.vehicle.nav_mode == "GESTURE"
+        assert abs(h.truth().p[2] - 3.0) < 0.3  # hovering again at GST_ALT
+    finally:
+        mp.close()
+        h.stop()

@@ -357,6 +357,11 @@ def test_cli_help_default_agrees_with_the_client():
     assert gcs_cli.DEFAULT_CONNECTION == gcs_client.DEFAULT_CONNECTION
 
 
+def test_gcs_loops_sends_the_command_gesture_answers():
+    from companion.modes.gesture import Gesture
+    assert Gesture.COMMANDS == (gcs_cli.MAV_CMD_USER_1,)
+
+
 def test_mode_help_lists_every_name_the_client_takes():
     from missions.gcs_client import MODE_NAMES
     out = subprocess.run([sys.executable, "-m", "missions.cli", "gcs", "mode", "--help"], capture_output=True,

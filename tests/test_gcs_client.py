@@ -770,8 +770,10 @@ def test_mavsdk_cli_upload_and_start(vehicle, tmp_path, capsys):
     out = capsys.readouterr()
     assert "mission started on system 1 (MAVSDK)" in out.out and "Info" not in out.err  # MAVSDK's chatter muted
     # MAVSDK starts a PX4 mission by switching to AUTO.MISSION (DO_SET_MODE 4, 4), not MISSION_START
-    kind, command, params, _ = v.commands[-1]
-    assert command == mavlink.MAV_CMD_DO_SET_MODE and params[1:3] == [4.0, 4.0]
+    # (MAVSDK may ask for a message, REQUEST_MESSAGE, after it: the last DO_SET_MODE is the one)
+    modes = [params for kind, command, params, _ in v.commands if command == mavlink.MAV_CMD_DO_SET_MODE]
+    assert modes and modes[-1][1:3] == [4.0, 4.0]
+    assert not [c for _, c, _, _ in v.commands if c == mavlink.MAV_CMD_MISSION_START]
     assert run_cli(*conn, "monitor", "--duration", "0.5") == 0
     assert "sys 1 | MISSION" in capsys.readouterr().out
 

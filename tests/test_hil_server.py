@@ -359,7 +359,8 @@ def test_realtime_mode_follows_the_wall_clock_and_survives_a_chatty_stack(tmp_pa
                             realtime=True)
     wall = time.perf_counter() - started
     assert 0.55 < wall < 3.0
-    assert len(client.of("HIL_SENSOR")) == 150
+    # 0.6 s at 250 Hz: 150 frames sent; the last may still be in flight when the client stops reading
+    assert 149 <= len(client.of("HIL_SENSOR")) <= 150
 
 
 def test_realtime_holds_commands_when_the_stack_writes_without_reading(tmp_path):

@@ -2,7 +2,7 @@
 
     contacts = Contacts()
     contacts.heard(t, sysid, p=(x, y, z), v=(vx, vy, vz))   # a position report, local thesis frame
-    contacts.heard(t, sysid, kind=MAV_TYPE)                  # a HEARTBEAT: what it is
+    contacts.heard(t, sysid, kind=MAV_TYPE, status=MAV_STATE)  # a HEARTBEAT: what it is, how it is
     contacts.expire(t, max_age)                              # the planner loop, LOOP_PLAN_HZ
     contacts.get(200).p, contacts.fresh(t, 1.0)
 
@@ -32,6 +32,7 @@ class Contact:
     p: Vec3 | None = None  # m, local thesis frame (north, west, up)
     v: Vec3 | None = None  # m/s
     t: float | None = None  # flight clock of the last position report
+    status: int | None = None  # MAV_STATE from its HEARTBEAT's system_status (5 CRITICAL, 6 EMERGENCY, ...)
 
     def position_at(self, t: float) -> Vec3 | None:
         """The last position carried forward with its velocity to flight time t."""
@@ -48,12 +49,14 @@ class Contacts:
         self.known: dict[int, Contact] = {}
 
     def heard(self, t: float, sysid: int, kind: int | None = None, p: Vec3 | None = None,
-              v: Vec3 | None = None) -> Contact:
+              v: Vec3 | None = None, status: int | None = None) -> Contact:
         contact = self.known.get(sysid)
         if contact is None:
             contact = self.known[sysid] = Contact(sysid)
         if kind is not None:
             contact.kind = kind
+        if status is not None:
+            contact.status = status
         if p is not None:
             contact.p, contact.v, contact.t = p, v, t
         return contact

@@ -138,6 +138,18 @@ class LocalFrame:
         z = self.altitude_to_local(frame, alt) if math.isfinite(alt) else None
         return x, y, z
 
+    def command_position(self, p5: float, p6: float, p7: float, frame: int, is_int: bool = True):
+        """A command's p5..p7 as a local point (None components: unset); COMMAND_INT in
+        MAV_FRAME_LOCAL_NED or a global frame, COMMAND_LONG global (AMSL, as PX4 reads it).
+        ValueError for another frame."""
+        if is_int and frame == FRAME_LOCAL_NED:
+            return (p5 if math.isfinite(p5) else None, -p6 if math.isfinite(p6) else None,
+                    -p7 if math.isfinite(p7) else None)
+        frame = frame if is_int else FRAME_GLOBAL
+        if is_int and frame not in GLOBAL_FRAMES:
+            raise ValueError(f"frame {frame} is not supported")
+        return self.global_to_local(p5, p6, p7, frame)
+
     def local_point(self, lat: float, lon: float, alt: float) -> tuple[float, float, float] | None:
         """A geodetic point (deg, deg, m AMSL) in the local frame; None when any part is NaN."""
         x, y, z = self.global_to_local(lat, lon, alt)

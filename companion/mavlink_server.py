@@ -59,7 +59,6 @@ from companion.mission_items import (  # noqa: E402
     MISSION_ACCEPTED, MISSION_DENIED, MISSION_ERROR, MISSION_INVALID_SEQUENCE, MISSION_NO_SPACE,
     MISSION_OPERATION_CANCELLED, MISSION_UNSUPPORTED, MissionError, MissionItem, check_item, check_mission,
     item_from_float)
-from companion.modes.base import ModeCommand  # noqa: E402
 from companion.reports import (  # noqa: E402
     RESULT_ACCEPTED, RESULT_DENIED, RESULT_FAILED, RESULT_UNSUPPORTED, CommandResult, Severity)
 from companion.quat import euler_zyx, heading  # noqa: E402
@@ -417,6 +416,7 @@ class MavlinkServer:
         self.specs = [parse_connection(s) for s in links]  # fail before opening anything
         self.vehicle, self.onboard = vehicle, onboard
         self.sysid, self.compid = sysid, compid
+        vehicle.ctx.sysid = sysid  # the flight logic's own id (a fleet's planner tells itself from its peers)
         self.state_dir = Path(state_dir) if state_dir is not None else None
         sources = []
         if onboard is not None:
@@ -621,16 +621,8 @@ class MavlinkServer:
             base |= M.MAV_MODE_FLAG_STABILIZE_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED
         if main == px4_modes.AUTO:
             base |= M.MAV_MODE_FLAG_AUTO_ENABLED
-        if v.critical:
-            status = M.MAV_STATE_CRITICAL
-        elif v.armed:
-            status = M.MAV_STATE_ACTIVE
-        elif v.state is None:
-            status = M.MAV_STATE_BOOT
-        else:
-            status = M.MAV_STATE_STANDBY
         return M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
-                                           px4_modes.encode(main, sub), status, 3)
+                                           px4_modes.encode(main, sub), v.system_status, 3)
 
     def _mode_values(self):
         """The modes' telemetry (companion/modes/base.py `telemetry`): NAMED_VALUE_INT for an int (a
@@ -889,27 +881,12 @@ class MavlinkServer:
 
     def _position(self, cmd: _Cmd):
         """Local target of a command's p5/p6/p7 (None components: keep the current one)."""
-        v = self.vehicle
-        lat, lon, alt = cmd.p[5], cmd.p[6], cmd.p[7]
-        if cmd.is_int and cmd.frame == FRAME_LOCAL_NED:
-            x = lat if math.isfinite(lat) else None
-            y = -lon if math.isfinite(lon) else None
-            z = -alt if math.isfinite(alt) else None
-            return x, y, z
-        frame = cmd.frame if cmd.is_int else FRAME_GLOBAL
-        if cmd.is_int and frame not in GLOBAL_FRAMES:
-            raise ValueError(f"frame {frame} is not supported")
-        return v.global_to_local(lat, lon, alt, frame)
+        return self.vehicle.frame.command_position(cmd.p[5], cmd.p[6], cmd.p[7], cmd.frame, cmd.is_int)
 
     def _mode_command(self, cmd: _Cmd) -> CommandResult:
         """A command one of the vehicle's modes answers (its COMMANDS trait), with p5..p7 in the local frame."""
-        position, error = None, ""
-        try:
-            position = self._position(cmd)
-        except ValueError as exc:
-            error = str(exc)
-        frame = cmd.frame if cmd.is_int else FRAME_GLOBAL  # PX4: COMMAND_LONG positions are AMSL
-        result = self.vehicle.command(ModeCommand(cmd.command, tuple(cmd.p), position, frame, error))
+        v = self.vehicle
+        result = v.command(v.mode_command(cmd.command, tuple(cmd.p), cmd.frame, cmd.is_int))
         return result if result is not None else CommandResult(RESULT_UNSUPPORTED, "")
 
     def _cmd_arm(self, cmd, link, peer):

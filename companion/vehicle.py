@@ -44,6 +44,9 @@ from companion.modes.registry import MODES
 from companion.params import Param, ParamSet
 from companion.reports import ACCEPTED, CommandResult, Event, Severity
 
+# MAV_STATE values of HEARTBEAT system_status
+MAV_STATE_BOOT, MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY = 1, 3, 4, 5, 6
+
 _SHARED_PARAMS = (context.PARAMS + health.PARAMS + landing_detector.PARAMS + failsafe.PARAMS + mission_items.PARAMS
                   + local_frame.PARAMS + contacts.PARAMS + level_calibration.PARAMS + armband.ARMBAND_PARAMS
                   + [POSITION_LOOP_PARAM, PLANNER_LOOP_PARAM])
@@ -60,6 +63,7 @@ def vehicle_params(modes=MODES) -> list[Param]:
 
 class Vehicle:
     PARAMS = vehicle_params()
+    MODE_COMMANDS = frozenset(c for cls in MODES for c in cls.COMMANDS)  # the product's modes answer these
 
     def __init__(self, model: VehicleModel, params: dict | None = None, modes=MODES):
         self.model = model
@@ -108,6 +112,18 @@ class Vehicle:
         """MAV_STATE_CRITICAL: a failsafe mode, or a lost GCS or firmware link."""
         fs = self.manager.failsafes
         return self.manager.active.SYSTEM_CRITICAL or fs.gcs_lost or fs.fc_lost
+
+    @property
+    def system_status(self) -> int:
+        """HEARTBEAT system_status (MAV_STATE): EMERGENCY once declared faulty (latched: the fleet's
+        others drop it, (4.35)-(4.37)), CRITICAL, ACTIVE when armed, BOOT without an estimate, STANDBY."""
+        if self.ctx.faulty is not None:
+            return MAV_STATE_EMERGENCY
+        if self.critical:
+            return MAV_STATE_CRITICAL
+        if self.armed:
+            return MAV_STATE_ACTIVE
+        return MAV_STATE_BOOT if self.state is None else MAV_STATE_STANDBY
 
     @property
     def t(self) -> float:
@@ -216,7 +232,8 @@ class Vehicle:
         if report.lat is not None and report.lon is not None and report.alt is not None:
             p = self.frame.local_point(report.lat, report.lon, report.alt)
         if p is not None or report.kind is not None:
-            self.contacts.heard(t, report.sysid, kind=report.kind, p=p, v=report.v if p is not None else None)
+            self.contacts.heard(t, report.sysid, kind=report.kind, p=p, v=report.v if p is not None else None,
+                                status=report.status)
 
     def feed(self, stream: str, now: float, sample) -> None:
         """A sample of an input stream (link clock): kept for the modes, and handed to the active
@@ -285,6 +302,17 @@ class Vehicle:
             if cmd.command in mode.COMMANDS:
                 return mode.command(cmd)
         return None
+
+    def mode_command(self, command: int, p: tuple, frame: int, is_int: bool = True) -> ModeCommand:
+        """A ModeCommand from a command's raw parameters (p[0] unused, p[1]..p[7]; NaN unset) as it came
+        (COMMAND_INT in `frame`, or COMMAND_LONG), p5..p7 read as a local position where they can be."""
+        position, error = None, ""
+        try:
+            position = self.frame.command_position(p[5], p[6], p[7], frame, is_int)
+        except ValueError as exc:
+            error = str(exc)
+        frame = frame if is_int else local_frame.FRAME_GLOBAL  # PX4: COMMAND_LONG positions are AMSL
+        return ModeCommand(command, tuple(p), position, frame, error)
 
     @property
     def mode_commands(self) -> set[int]:

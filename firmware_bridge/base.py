@@ -65,14 +65,16 @@ class BatteryReport:
 
 @dataclass(slots=True)
 class ContactReport:
-    """What another MAVLink system said about itself: its type (HEARTBEAT) or its position
-    (GLOBAL_POSITION_INT: deg, deg, m AMSL; velocity m/s in the thesis frame: north, west, up)."""
+    """What another MAVLink system said about itself: its type and state (HEARTBEAT type and
+    system_status, MAV_STATE) or its position (GLOBAL_POSITION_INT: deg, deg, m AMSL; velocity m/s
+    in the thesis frame: north, west, up)."""
     sysid: int
     kind: int | None = None
     lat: float | None = None
     lon: float | None = None
     alt: float | None = None
     v: Vec3 | None = None
+    status: int | None = None
 
 
 @dataclass(slots=True)

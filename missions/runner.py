@@ -10,6 +10,13 @@ tick has given the vehicle its state estimate) and put in that mode as a ground 
 DO_SET_MODE would (Vehicle.start_in_mode); the mode flies from the next tick on.  Its parameters
 come from `[vehicles.params]` as the controller's and estimator's do.
 
+A scenario of more than one vehicle is a fleet: the vehicles hear each other through the in-process
+peer link of missions/peer_channel.py (`[peers]`: rate, loss, delay, jitter; vehicle i is MAVLink
+system i + 1, as `quatstack up` numbers them), each its own estimate, as ContactReports riding on
+its next frame with the ground targets'. `[[vehicles.commands]]` are sent to a vehicle as a ground
+station's COMMAND_INT would be when the flight clock passes their `at` (`Pilot.command_results`
+keeps what each answered).
+
 A vehicle thrown by a simulated hand also gets the toss metrics of missions/toss_metrics.py
 (docs/TOSS.md).
 
@@ -44,6 +51,7 @@ from companion.tick import OnboardTick
 from companion.vehicle import Vehicle
 from firmware_bridge.local import LocalBridge, LocalSim
 from missions.metrics import flight_metrics
+from missions.peer_channel import PeerChannel, own_reports
 from missions.toss_metrics import toss_metrics
 from missions.scenario import Scenario, VehicleSpec
 from sitl.airframe import Airframe
@@ -111,6 +119,10 @@ class Pilot:
     telemetry_names: tuple = ()  # the start mode's TELEMETRY names, logged as tm_<name> columns
     armband: tuple = ()  # [vehicles.armband]: (flight time, sample) in order, fed as the clock passes them
     armband_next: int = 0
+    sysid: int = 1  # its MAVLink system id on the peer link
+    commands: tuple = ()  # [[vehicles.commands]] in time order, sent as the clock passes them
+    commands_next: int = 0
+    command_results: list = field(default_factory=list)  # (t, command, CommandResult or None)
 
 
 _ONBOARD_PARAMS = {p.name for p in onboard_params()}
@@ -141,16 +153,18 @@ def make_pilot(scenario: Scenario, spec: VehicleSpec, bridge: LocalBridge) -> Pi
     tick = OnboardTick(onboard, vehicle, use_truth=use_truth)
     band = spec.armband
     armband = tuple((band["start"] + s.t, s) for s in band["samples"]) if band else ()
+    extra = {"sysid": bridge.index + 1, "commands": tuple(spec.commands or ())}
+    vehicle.ctx.sysid = extra["sysid"]
     if spec.mode is not None:
         refused = mode_refusal(spec.mode)
         if refused is not None:
             raise ValueError(f"{spec.name}: mode {refused}")
         return Pilot(spec, onboard, vehicle, tick, bridge, start_mode=spec.mode,
-                     telemetry_names=tuple(vehicle.modes[spec.mode].TELEMETRY), armband=armband)
+                     telemetry_names=tuple(vehicle.modes[spec.mode].TELEMETRY), armband=armband, **extra)
     result = vehicle.fly_trajectory(make_trajectory(spec.trajectory, onboard.model))
     if not result.ok:
         raise ValueError(f"{spec.name}: {result.text}")
-    return Pilot(spec, onboard, vehicle, tick, bridge)  # TRAJECTORY: no mode telemetry to log
+    return Pilot(spec, onboard, vehicle, tick, bridge, **extra)  # TRAJECTORY: no mode telemetry to log
 
 
 @dataclass
@@ -170,6 +184,7 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
     world = build_world(scenario)
     sim = LocalSim(world, scenario.control_rate, scenario.origin)
     pilots = [make_pilot(scenario, spec, sim.bridge(i)) for i, spec in enumerate(scenario.vehicles)]
+    link = _peer_channel(scenario, len(pilots))
     control_dt = sim.substeps * scenario.dt
     for vehicle, pilot in zip(world.vehicles, pilots):
         if pilot.onboard.estimator_name == "ins":
@@ -183,10 +198,14 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
         t = world.t
         if on_tick is not None:
             on_tick(t, pilots)
-        for vehicle, pilot in zip(world.vehicles, pilots):
+        for i, (vehicle, pilot) in enumerate(zip(world.vehicles, pilots)):
             if pilot.armband:
                 _feed_armband(pilot, t)
-            _control_tick(pilot, clock)
+            if pilot.commands_next < len(pilot.commands):
+                _send_commands(pilot, t)
+            _control_tick(pilot, clock, link.receive(t, i) if link is not None else ())
+            if link is not None and link.due(t, i):
+                link.send(t, i, own_reports(pilot.vehicle, pilot.sysid))
             if not all(math.isfinite(u) for u in vehicle.commands) or not finite_state(vehicle.body.state):
                 stopped = (t, vehicle.name)  # numbers went non-finite: end the run, keep the log
         if tick == ticks or stopped:
@@ -261,8 +280,31 @@ def _feed_armband(pilot: Pilot, t: float) -> None:
     vehicle.check_links(t)
 
 
-def _control_tick(pilot: Pilot, clock) -> None:
+def _peer_channel(scenario: Scenario, count: int) -> PeerChannel | None:
+    """The fleet's peer link (None for a single vehicle)."""
+    if count < 2:
+        return None
+    peers = scenario.peers or {}
+    return PeerChannel(count, peers.get("rate", 10.0), peers.get("loss", 0.0), peers.get("delay", 0.0),
+                       peers.get("jitter", 0.0), scenario.seed)
+
+
+def _send_commands(pilot: Pilot, t: float) -> None:
+    """The scenario's ground-station commands due by flight time t (COMMAND_INT in their frame)."""
+    vehicle = pilot.vehicle
+    while pilot.commands_next < len(pilot.commands) and pilot.commands[pilot.commands_next]["at"] <= t + 1e-9:
+        c = pilot.commands[pilot.commands_next]
+        given = tuple(c["params"])
+        p = (math.nan, *given, *(math.nan,) * (7 - len(given)))
+        result = vehicle.command(vehicle.mode_command(c["command"], p, c["frame"]))
+        pilot.command_results.append((t, c["command"], result))
+        pilot.commands_next += 1
+
+
+def _control_tick(pilot: Pilot, clock, peer_reports=()) -> None:
     frame = pilot.bridge.sense()
+    if peer_reports:  # with the targets' (a list the bridge shares between vehicles: not extended in place)
+        frame.extra["contacts"] = [*frame.extra.get("contacts", ()), *peer_reports]
     started = clock()
     commands = pilot.tick.commands(frame)
     if pilot.start_mode is not None:  # the first tick gave the vehicle its state: arm it in its mode

@@ -111,6 +111,14 @@ FLIGHT_VEHICLE_SCHEMA = {
         "start": Field(float, default=0.0, unit="s", min=0.0, doc="flight time of the first sample"),
     }, optional=True, doc="an armband stream fed to the vehicle (GESTURE mode, docs/GESTURES.md): each sample "
        "when the flight clock passes start + its t"),
+    "commands": ListOf(Table({
+        "at": Field(float, unit="s", min=0.0, doc="flight time the command is sent"),
+        "command": Field(int, min=0, max=65535, doc="MAV_CMD id, one a mode answers (31011 MAV_CMD_USER_2: "
+                         "a formation target, 31012 MAV_CMD_USER_3: declared faulty; docs/mavlink.md)"),
+        "params": Field(("upto", 7), default=(), doc="param1..param7 (those not given: unset, NaN)"),
+        "frame": Field(int, default=1, min=0, max=21, doc="MAV_FRAME of param5..7 as in COMMAND_INT "
+                       "(1 MAV_FRAME_LOCAL_NED: x north, y east, z down, m; 0 / 5 global AMSL, 3 / 6 relative)"),
+    }), doc="commands a ground station sends this vehicle at given flight times (COMMAND_INT)"),
     "estimator": Field(str, default="mocap", choices=tuple(ESTIMATORS),
                        doc="mocap: use motion-capture samples as they come (the thesis); "
                            "kalman: fuse them with the accelerometer; without [vehicles.mocap] both "
@@ -126,6 +134,15 @@ FLIGHT_SCHEMA = {
         "start": Field(float, default=0.0, unit="s", min=0.0, doc="metrics window start"),
         "end": Field(float, default=-1.0, unit="s", doc="metrics window end (-1: end of run)"),
     }, doc="which part of the flight is scored"),
+    "peers": Table({
+        "rate": Field(float, default=10.0, unit="Hz", min=0.1, max=1000.0, doc="how often each vehicle sends "
+                      "its HEARTBEAT and GLOBAL_POSITION_INT to the others"),
+        "loss": Field(float, default=0.0, min=0.0, max=1.0, doc="fraction of messages lost, each on its own"),
+        "delay": Field(float, default=0.0, unit="s", min=0.0, max=10.0, doc="latency of every message"),
+        "jitter": Field(float, default=0.0, unit="s", min=0.0, max=10.0, doc="latency spread: uniform in "
+                        "delay +- jitter (never below 0)"),
+    }, doc="the peer link of a fleet: the vehicles hear each other as a radio would carry it (missions/"
+       "peer_channel.py in `quatstack run`; docs/FLEETS.md)"),
     "campaign": Table({
         "trials": Field(int, default=100, min=1, doc="how many trials when `quatstack campaign` is given no --trials"),
         "success": Field(str, default="not crashed", doc="when a trial succeeds, on vehicle 0's metrics: METRIC | "
@@ -168,6 +185,7 @@ class VehicleSpec(sitl_scenario.SimVehicleSpec):
     mode: str | None  # armed in this mode at t = 0 instead of flying `trajectory`
     estimator: str
     armband: dict | None = None  # [vehicles.armband]: replay (a resolved path) or script, rate, seed, start
+    commands: list = ()  # [[vehicles.commands]]: {at, command, params, frame}, in time order
 
 
 @dataclass(kw_only=True)
@@ -176,6 +194,7 @@ class Scenario(sitl_scenario.WorldSpec):
     control_rate: float  # Hz
     metrics_start: float  # s
     metrics_end: float  # s
+    peers: dict | None = None  # [peers]: rate, loss, delay, jitter (None: the defaults)
 
 
 def _trajectory(data: dict | None, source: str, key: str) -> dict:
@@ -220,7 +239,18 @@ def _vehicle(body: sitl_scenario.SimVehicleSpec, v: dict, source: str, key: str)
                           f"add [vehicles.gps] or [vehicles.mocap]")
     return VehicleSpec(**vars(body), controller=v["controller"], params=params,
                        trajectory=_trajectory(v["trajectory"], source, f"{key}.trajectory"), mode=v["mode"],
-                       estimator=v["estimator"], armband=_armband(v["armband"], source, f"{key}.armband"))
+                       estimator=v["estimator"], armband=_armband(v["armband"], source, f"{key}.armband"),
+                       commands=_commands(v["commands"], source, f"{key}.commands"))
+
+
+def _commands(items: list, source: str, key: str) -> list:
+    """[[vehicles.commands]] checked: each a command some mode answers; sorted by time."""
+    known = Vehicle.MODE_COMMANDS
+    for i, c in enumerate(items):
+        if c["command"] not in known:
+            raise ConfigError(f"{source}: {key}[{i}].command: {c['command']} is not a command a mode answers "
+                              f"(one of {', '.join(map(str, sorted(known)))})")
+    return sorted(items, key=lambda c: c["at"])
 
 
 REPO = Path(__file__).resolve().parent.parent
@@ -269,7 +299,7 @@ def scenario_from_dict(data: dict, source: str) -> Scenario:
         raise ConfigError(f"{source}: control.rate: {cfg['control']['rate']} Hz is not a whole divisor of "
                           f"the physics rate {1.0 / cfg['physics']['dt']:g} Hz")
     return Scenario(**{**vars(spec), "vehicles": vehicles}, control_rate=cfg["control"]["rate"],
-                    metrics_start=cfg["metrics"]["start"], metrics_end=end)
+                    metrics_start=cfg["metrics"]["start"], metrics_end=end, peers=cfg["peers"])
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

@@ -38,8 +38,8 @@ from vocabulary.toml_schema import ConfigError, Deferred, Field, ListOf, Table, 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "missions" / "scenarios"
 
 # The flight stack's keys (missions/scenario.py defines them; a test checks the two lists agree).
-FLIGHT_KEYS = ("control", "metrics", "campaign")
-VEHICLE_FLIGHT_KEYS = ("controller", "params", "trajectory", "mode", "estimator", "armband")
+FLIGHT_KEYS = ("control", "metrics", "campaign", "peers")
+VEHICLE_FLIGHT_KEYS = ("controller", "params", "trajectory", "mode", "estimator", "armband", "commands")
 
 VEHICLE_SCHEMA = {
     "name": Field(str, default="", doc="label in logs and plots"),

@@ -24,7 +24,7 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class Field:
-    kind: type | tuple  # float, int, str, bool, dict (free table), ("vec", n), ("rows", n)
+    kind: type | tuple  # float, int, str, bool, dict (free table), ("vec", n), ("upto", n), ("rows", n)
     default: Any = REQUIRED
     unit: str = ""
     doc: str = ""
@@ -75,9 +75,11 @@ def _check_number(value: float, spec: Field, source: str, key: str) -> None:
 
 def _convert(value: Any, spec: Field, source: str, key: str) -> Any:
     kind = spec.kind
-    if isinstance(kind, tuple) and kind[0] == "vec":
+    if isinstance(kind, tuple) and kind[0] in ("vec", "upto"):  # exactly n numbers, or at most n
         n = kind[1]
-        if not isinstance(value, list) or len(value) != n:
+        if kind[0] == "upto" and isinstance(value, list) and len(value) > n:
+            raise _fail(source, key, f"expected at most {n} numbers, got {len(value)}")
+        if not isinstance(value, list) or (kind[0] == "vec" and len(value) != n):
             raise _fail(source, key, f"expected a list of {n} numbers, got {value!r}")
         out = []
         for i, item in enumerate(value):

@@ -17,6 +17,7 @@ _REGISTRY = {
     "euler_smc_backstepping": "companion.control.euler_baseline:EulerSmcBackstepping",
     "px4_cascade": "companion.control.px4_cascade:Px4Cascade",
     "geometric": "companion.control.geometric:Geometric",
+    "formation_pd": "companion.control.formation_pd:FormationPd",  # the fleet's (4.28)-(4.29), §4.2
 }
 
 CONTROLLER_NAMES = tuple(_REGISTRY)

@@ -28,7 +28,7 @@ class StateFeedback:
 
     def __init__(self, model: VehicleModel, params: dict | None = None):
         self.model = model
-        self.params = ParamSet(PARAMS, params)
+        self.params = ParamSet(self.PARAMS, params)
         self.reload()
 
     def reload(self) -> None:
@@ -42,8 +42,12 @@ class StateFeedback:
         self.attitude = ForceToAttitude(literal=bool(p["Q_TALIGN_LIT"]))
 
     def update(self, state: VehicleState, ref: Reference, dt: float) -> ControlOutput:
+        force = self.force(state, ref)
+        q_d, thrust = self.attitude(force, ref)  # (2.40)-(2.41)
+        return ControlOutput(thrust, self.torque(state, ref, q_d), q_d, force)
+
+    def force(self, state: VehicleState, ref: Reference):
         m = self.model.mass
-        Jx, Jy, Jz = self.model.inertia
         (px, py, pz), (vx, vy, vz) = state.p, state.v
         (rx, ry, rz), (rvx, rvy, rvz) = ref.p, ref.v
         kx, ky, kz = self.kpt
@@ -55,16 +59,17 @@ class StateFeedback:
         if self.feedforward:
             ax, ay, az = ref.a
             fx, fy, fz = fx + m * ax, fy + m * ay, fz + m * az
-        force = (fx, fy, fz)
-        q_d, thrust = self.attitude(force, ref)  # (2.40)-(2.41)
+        return (fx, fy, fz)
+
+    def torque(self, state: VehicleState, ref: Reference, q_d):
         # (3.31): tau = -2 K_pr ln(q_d* (x) q) - K_dr Omega + Omega x J Omega
+        Jx, Jy, Jz = self.model.inertia
         _, (ex, ey, ez) = attitude_error(q_d, state.q, shortest=self.shortest)
         wx, wy, wz = state.w
         wrx, wry, wrz = ref.w if ref.w is not None else (0.0, 0.0, 0.0)  # rate reference, if any
         hx, hy, hz = Jx * wx, Jy * wy, Jz * wz
         ax_, ay_, az_ = self.kpr
         bx, by, bz = self.kdr
-        torque = (-ax_ * ex - bx * (wx - wrx) + (wy * hz - wz * hy),
-                  -ay_ * ey - by * (wy - wry) + (wz * hx - wx * hz),
-                  -az_ * ez - bz * (wz - wrz) + (wx * hy - wy * hx))
-        return ControlOutput(thrust, torque, q_d, force)
+        return (-ax_ * ex - bx * (wx - wrx) + (wy * hz - wz * hy),
+                -ay_ * ey - by * (wy - wry) + (wz * hx - wx * hz),
+                -az_ * ez - bz * (wz - wrz) + (wx * hy - wy * hx))

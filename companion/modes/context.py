@@ -3,6 +3,7 @@
     ctx.params[NAME]                      every vehicle parameter (the mode's own PARAMS included)
     ctx.model                             the vehicle model (mass, inertia, rotors: companion/control/base.py)
     ctx.t, ctx.now, ctx.state             flight clock, link clock, the last estimate (VehicleState)
+    ctx.sysid                             the vehicle's MAVLink system id (the server's, or the runner's)
     ctx.health, ctx.contacts, ctx.frame   sensor/link health, the systems heard, the local frame
     ctx.home, ctx.in_air, ctx.mission     home (local, m), flying or not, the stored mission
     ctx.roi                               region of interest (local point) or None: DO_SET_ROI_LOCATION
@@ -16,6 +17,7 @@
     ctx.select(name), ctx.go_idle()       show a mode while on the ground; motors to idle on the ground
     ctx.disarm_landed(text)               motors off, on the ground
     ctx.failsafe(action, reason)          apply a failsafe action ("HOLD", "LAND", "RTL" or None)
+    ctx.declare_faulty(reason), ctx.faulty   the vehicle says MAV_STATE_EMERGENCY from then on (None: healthy)
     ctx.latest(stream), ctx.forget(stream)  the last sample of an input stream, (now, sample)
 
 Everything is in the thesis frame; time is given, never read. A mode must not reach past this
@@ -77,6 +79,8 @@ class ModeContext:
         self.events: deque[Event] = deque(maxlen=1000)
         self.speed_override: float | None = None  # DO_REPOSITION / DO_CHANGE_SPEED command
         self.roi: tuple | None = None  # DO_SET_ROI_LOCATION: local point the front turns to (HOLD)
+        self.sysid = 1  # MAVLink system id: set by the MAVLink server, or the in-process runner
+        self.faulty: str | None = None  # why the vehicle declared itself faulty (HEARTBEAT: EMERGENCY)
         self._manager = manager
 
     # -- what the vehicle is doing
@@ -134,6 +138,14 @@ class ModeContext:
 
     def failsafe(self, action: str | None, reason: str) -> None:
         self._manager.failsafes.act(action, reason)
+
+    def declare_faulty(self, reason: str | None) -> None:
+        """Faulty from now on (its HEARTBEAT says MAV_STATE_EMERGENCY), or healthy again with None."""
+        if reason is not None and self.faulty is None:
+            self.text(Severity.CRITICAL, f"Faulty: {reason}")
+        elif reason is None and self.faulty is not None:
+            self.text(Severity.INFO, "Faulty status cleared")
+        self.faulty = reason
 
     def latest(self, stream: str):
         return self._manager.inputs.latest(stream)

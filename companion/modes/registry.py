@@ -5,6 +5,7 @@ the mode manager, the MAVLink server's mode tables and `quatstack gcs mode` all 
 """
 
 from companion.modes.descend import Descend
+from companion.modes.formation import Formation
 from companion.modes.gesture import Gesture
 from companion.modes.guided import Guided
 from companion.modes.hold import Hold
@@ -31,4 +32,5 @@ MODES = (
     Trajectory,
     Throw,
     Gesture,
+    Formation,
 )

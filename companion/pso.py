@@ -102,7 +102,8 @@ def minimize_box(cost: Cost, lo, hi, settings: PsoSettings, rng: np.random.Gener
         v *= s.inertia
         v += own
         v += social
-        np.clip(v, -vmax, vmax, out=v)
+        np.minimum(v, vmax, out=v)  # two ufuncs: cheaper than np.clip's wrapper
+        np.maximum(v, -vmax, out=v)
         x += v
         if walls:
             out = (x < lo) | (x > hi)

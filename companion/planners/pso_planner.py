@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.params import Param
+from companion.params import Param, ParamSet
 from companion.planners.base import AgentView, Planner, Vec3
 from companion.planners.fleet_cost import FLEET_COST_PARAMS, CostSettings, agent_cost, clip_step, own_param_set
 from companion.pso import PsoSettings, minimize_box
@@ -40,7 +40,7 @@ class PsoPlanner(Planner):
 
     def __init__(self, params):
         super().__init__(params)
-        own_param_set(PARAMS, params)  # a bad value is refused now, not at the first tick
+        self._given = own_param_set(PARAMS, params)  # a bad value is refused now, not at the first tick
         self._snapshot = None
         self.reset()
 
@@ -50,10 +50,13 @@ class PsoPlanner(Planner):
         self.last_cost = float("nan")  # Λ_i at the chosen h*, for telemetry (FRM_COST)
 
     def _settings(self) -> tuple[CostSettings, PsoSettings, int]:
-        """The current values (a live ParamSet may have changed over PARAM_SET since the last tick)."""
-        p = own_param_set(PARAMS, self.params)
-        snapshot = tuple(p.values.values())
+        """The current values: a live ParamSet (the vehicle's) may have changed over PARAM_SET since
+        the last tick; the settings are rebuilt only when one did."""
+        given = self._given.values
+        live = self.params.values if isinstance(self.params, ParamSet) else given
+        snapshot = tuple(live.get(name, value) for name, value in given.items())
         if snapshot != self._snapshot:
+            p = own_param_set(PARAMS, dict(zip(given, snapshot)))
             self._snapshot = snapshot
             self._cached = (CostSettings.from_params(p),
                             PsoSettings(particles=p["PSO_PARTICLES"], iterations=p["PSO_ITERS"],

@@ -4,7 +4,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: demo test bench toss gestures clean setup
+.PHONY: demo test bench toss gestures fleets clean setup
 
 setup: $(STAMP)
 
@@ -39,6 +39,11 @@ toss: $(STAMP)
 # The GESTURE figures of docs/GESTURES.md (docs/gestures/*.png), from lockstep SITL flights.
 gestures: $(STAMP)
 	$(VENV)/bin/python bench/gestures.py --out docs/gestures
+
+# The §4.2.3 study of docs/FLEETS.md (PSO, APF, MPC from the same 20 random starts): rewrites its
+# table and docs/fleets/*.png; the campaign rows of each method in $(OUT)/fleets.
+fleets: $(STAMP)
+	$(VENV)/bin/python bench/fleets.py --trials 20 --seed 0 --out $(OUT)/fleets
 
 clean:
 	rm -rf $(VENV) $(OUT) *.egg-info build sitl/_quadrotor_step.*.so

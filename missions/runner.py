@@ -50,6 +50,7 @@ from companion.process import origin_params
 from companion.tick import OnboardTick
 from companion.vehicle import Vehicle
 from firmware_bridge.local import LocalBridge, LocalSim
+from missions.fleet_metrics import fleet_metrics, fleet_series, formation_goal, planning_start
 from missions.metrics import flight_metrics
 from missions.peer_channel import PeerChannel, own_reports
 from missions.toss_metrics import toss_metrics
@@ -194,8 +195,12 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
     started = time.perf_counter()
     clock = time.perf_counter
     stopped = None
+    fleet = [i for i, spec in enumerate(scenario.vehicles) if spec.mode == "FORMATION"]
+    target_track = []  # the first ground target, where a formation flies around it
     for tick in range(ticks + 1):
         t = world.t
+        if len(fleet) > 1 and world.targets:
+            target_track.append(world.targets[0].p)
         if on_tick is not None:
             on_tick(t, pilots)
         for i, (vehicle, pilot) in enumerate(zip(world.vehicles, pilots)):
@@ -239,7 +244,25 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
             m["diverged"] = True
             m["crashed"] = m["crashed"] or stopped[1] == vehicle.name
         metrics[vehicle.name] = m
+    if len(fleet) > 1 and target_track:
+        formation = _formation_metrics([pilots[i] for i in fleet], [logs[world.vehicles[i].name] for i in fleet],
+                                       np.array(target_track))
+        for m in metrics.values():
+            m["fleet"] = formation
     return RunResult(scenario, logs, metrics, events, wall, world.t)
+
+
+def _formation_metrics(pilots: list, logs: list, target_track: np.ndarray) -> dict:
+    """The FORMATION vehicles' fleet metrics (missions/fleet_metrics.py), from the time all of them
+    plan; {"planned": False} if some never did."""
+    t = logs[0]["t"]
+    start = planning_start(t, [log["tm_FRM_DTGT"] for log in logs])
+    if start is None:
+        return {"planned": False}
+    positions = np.stack([np.stack([log["p_x"], log["p_y"]], axis=-1) for log in logs], axis=1)
+    velocities = np.stack([np.stack([log["v_x"], log["v_y"]], axis=-1) for log in logs], axis=1)
+    goal = formation_goal(pilots[0].vehicle.params.values, len(pilots), start)
+    return {"planned": True, **fleet_metrics(fleet_series(t, positions, target_track[:len(t)]), goal, velocities)}
 
 
 def is_thrown(spec) -> bool:

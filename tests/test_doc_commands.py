@@ -176,6 +176,8 @@ BENCH = {
         "--figures {tmp}/figures",
     ".venv/bin/python bench/campaign.py": "--trials 2 --repeat 1",
     ".venv/bin/python bench/gestures.py --out docs/gestures": "--out {tmp}",
+    ".venv/bin/python bench/fleets.py --trials 20 --seed 0":
+        "--trials 1 --duration 6 --out {tmp} --doc {tmp}/FLEETS.md --figures {tmp}/figures",
     ".venv/bin/python bench/pirouette.py --seeds 5 --figures docs/gestures":
         "--seeds 1 --airframes crazyflie --loops 1 --figures {tmp}",
 }
@@ -186,6 +188,7 @@ BENCH_TABLE = {
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
     "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
     "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)", "gestures.py": "session: reference pitch",
+    "fleets.py": "| method | converged",
     "pirouette.py": "lost max m",
 }
 
@@ -229,6 +232,8 @@ CANNOT_RUN = {
     "make toss": "the full toss campaign (8000 trials, hours); its two benches run reduced in BENCH",
     "make setup": "it rebuilds the .venv the tests run from; test_make_targets checks the target",
     "make gestures": "it rewrites docs/gestures/*.png in the checkout; its bench runs in BENCH into a scratch dir",
+    "make fleets": "it rewrites docs/FLEETS.md's study table and docs/fleets/*.png (60 flights, minutes); its bench "
+                   "runs in BENCH into a scratch dir",
     "pip install -e '.[dev]'": "make setup's install (above)",
     "pip install -e .": "make setup's install (above)",
     "python setup.py build_ext --inplace": "rebuilds the C step the running tests have loaded; "

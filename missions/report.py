@@ -32,6 +32,19 @@ def print_summary(result) -> None:
                   f"position RMS {m['est_rms_position_error']:.3f} m (max {m['est_max_position_error']:.3f} m), "
                   f"velocity RMS {m['est_rms_velocity_error']:.3f} m/s, attitude RMS "
                   f"{m['est_rms_attitude_error_deg']:.2f} deg (max {m['est_max_attitude_error_deg']:.2f} deg)")
+    fleet = next(iter(result.metrics.values()), {}).get("fleet")
+    if fleet:  # a FORMATION fleet (missions/fleet_metrics.py): the same for every vehicle
+        print(f"  fleet: {fleet_line(fleet)}")
+
+
+def fleet_line(f: dict) -> str:
+    if not f["planned"]:
+        return "not every agent planned (no target heard, or still climbing)"
+    converged = f"converged after {f['converge_time_s']:.1f} s" if f["converged"] else "NOT converged"
+    return (f"{converged} from the planning start at {f['start_s']:.1f} s; closest pair {f['min_separation_m']:.2f} m"
+            f"{' (SAFETY VIOLATED)' if f['safety_violated'] else ''}; end errors {f['final_target_error_m']:.3f} m "
+            f"to target, {f['final_agents_error_m']:.3f} m between; overshoot {f['overshoot_target_m']:.2f} / "
+            f"{f['overshoot_agents_m']:.2f} m, sign changes {f['sign_changes_target']} / {f['sign_changes_agents']}")
 
 
 def _figure(value: float, spec: str) -> str:

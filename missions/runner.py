@@ -17,6 +17,9 @@ its next frame with the ground targets'. `[[vehicles.commands]]` are sent to a v
 station's COMMAND_INT would be when the flight clock passes their `at` (`Pilot.command_results`
 keeps what each answered).
 
+A fleet of FORMATION vehicles also gets the fleet metrics of missions/fleet_metrics.py, the same for
+every vehicle under `fleet` (around the first ground target, from the time all of them plan).
+
 A vehicle thrown by a simulated hand also gets the toss metrics of missions/toss_metrics.py
 (docs/TOSS.md).
 

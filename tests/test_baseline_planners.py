@@ -94,3 +94,16 @@ def test_the_registry_gives_the_baselines_with_their_parameters():
         names = [p.name for p in cls.PARAMS]
         assert len(names) == len(set(names)) and any(n.startswith(prefix) for n in names)
         assert "FRM_H_NORM" in names  # the same bounds as the PSO's
+
+
+@pytest.mark.parametrize("name", ["apf", "mpc"])
+def test_a_parameter_changed_between_ticks_takes_effect(name):
+    """The vehicle's ParamSet is live (PARAM_SET): the next plan uses the new ‖h‖_max."""
+    from companion.params import ParamSet
+    from companion.planners import planner_class
+    params = ParamSet(planner_class(name).PARAMS)
+    planner = make_planner(name, params)
+    own, target = AgentView(1, (8.0, 0.0, 0.0)), (0.0, 0.0, 0.0)
+    assert math.hypot(*planner.plan(0.0, own, [], target)) == pytest.approx(0.4, abs=1e-6)
+    params.set("FRM_H_NORM", 0.25)
+    assert math.hypot(*planner.plan(0.1, own, [], target)) == pytest.approx(0.25, abs=1e-6)

@@ -21,7 +21,8 @@ import numpy as np
 
 from companion.params import Param
 from companion.planners.base import AgentView, Planner, Vec3
-from companion.planners.fleet_cost import FLEET_COST_PARAMS, CostSettings, clip_step, formation_terms, own_param_set
+from companion.planners.fleet_cost import FLEET_COST_PARAMS, CostSettings, clip_step, formation_terms
+from companion.planners.live_params import LiveParams
 
 APF_PARAMS = [
     Param("APF_K_TGT", 0.5, "", "k_T: fraction of the distance-to-target error corrected per planning step",
@@ -66,9 +67,9 @@ class ApfPlanner(Planner):
 
     def __init__(self, params):
         super().__init__(params)
-        own_param_set(PARAMS, params)  # a bad value is refused now, not at the first tick
+        self.live = LiveParams(PARAMS, params)  # a bad value is refused now, not at the first tick
 
     def plan(self, t: float, own: AgentView, neighbours: list[AgentView], target: Vec3) -> Vec3:
-        values = own_param_set(PARAMS, self.params)  # read each tick: PARAM_SET may change them
+        values = self.live.current()  # PARAM_SET may have changed them since the last tick
         settings = CostSettings.from_params(values)
         return clip_step(settings, apf_step(settings, values, own, neighbours, target))

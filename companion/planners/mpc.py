@@ -17,7 +17,8 @@ the problem a QP over the N steps and the slacks s_kj >= 0:
     g_j·(p_k − q_j(k)) + s_kj >= c   (safety: the half-plane outside the disc of radius c,
                                       a convex inner approximation; soft, so always feasible)
 with h_{−1} the previous tick's h. Its first step h_0, kept in the box and the ball exactly
-(clip_step), is h*. The solver starts warm from the previous solution shifted by one step.
+(clip_step), is h*. The solver starts warm from the previous solution shifted by one step, and is
+set up once per problem shape (QpSolver) and updated in place.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ import scipy.sparse as sparse
 
 from companion.params import Param
 from companion.planners.base import AgentView, Planner, Vec3
-from companion.planners.fleet_cost import FLEET_COST_PARAMS, CostSettings, clip_step, formation_terms, own_param_set
+from companion.planners.fleet_cost import FLEET_COST_PARAMS, CostSettings, clip_step, formation_terms
+from companion.planners.live_params import LiveParams
 
 MPC_PARAMS = [
     Param("MPC_HORIZON", 10, "", "N: planning steps in the horizon", min=1, max=50, integer=True),
@@ -65,68 +67,96 @@ class MpcProblem:
         dt = values["MPC_DT"] if values["MPC_PREDICT"] else 0.0
         healthy = [j for j in range(len(terms.members)) if terms.delta[j] > 0.0]
         self.n, self.dims, self.k = n, dims, len(healthy)
-        self.size = n * dims + n * self.k
-        rows, weights, offsets = [], [], []
-
-        def residual(weight: float, offset: float, entries) -> None:  # weight (a·z + offset)²
-            a = np.zeros(self.size)
-            for index, value in entries:
-                a[index] += value
-            rows.append(a), weights.append(weight), offsets.append(offset)
-
-        def upto(k: int, g: np.ndarray):  # g·(p_k − p_0) = g·Σ_{m<k} h_m
-            return [(m * dims + c, g[c]) for m in range(k) for c in range(dims)]
-
+        steps, self.size = n * dims, n * dims + n * len(healthy)
+        ahead = np.tril(np.ones((n, n)))  # row k−1: p_k − p_0 = Σ_{m<k} h_m
+        horizon = np.arange(1, n + 1, dtype=float)
+        # residual blocks (rows over the step variables, offsets, weight): Σ weight (rows z + offset)²
+        blocks = []
         d_t, g_t = _gradient(terms.p, terms.target)
-        agents = []
+        blocks.append((np.kron(ahead, g_t[None, :]), np.full(n, d_t - terms.d_target), settings.rho))
+        safety_rows, safety_lower = [], []
         for j in healthy:
-            q = terms.points[j]
-            v = np.asarray(terms.members[j].v[:dims], dtype=float)
-            d_j, g_j = _gradient(terms.p, q)
-            agents.append((d_j, g_j, float(g_j @ v) * dt, terms.weight_now[j]))
-        lower, upper, constraints = [], [], []
-        for k in range(1, n + 1):
-            residual(settings.rho, d_t - terms.d_target, upto(k, g_t))
-            for slot, (d_j, g_j, drift, a_ij) in enumerate(agents):
-                residual(a_ij, d_j - terms.d_agents - k * drift, upto(k, g_j))
-                slack = n * dims + (k - 1) * self.k + slot
-                residual(values["MPC_SLACK"], 0.0, [(slack, 1.0)])
-                constraints.append(upto(k, g_j) + [(slack, 1.0)])
-                lower.append(settings.safety - d_j + k * drift), upper.append(np.inf)
-        for m in range(n):
-            for c in range(dims):
-                here = m * dims + c
-                residual(values["MPC_R"], 0.0, [(here, 1.0)])
-                if m == 0:
-                    residual(values["MPC_S"], -float(previous[c]), [(here, 1.0)])
-                else:
-                    residual(values["MPC_S"], 0.0, [(here, 1.0), (here - dims, -1.0)])
-                constraints.append([(here, 1.0)])
-                lower.append(settings.h_min), upper.append(settings.h_max)
-            for direction in _OCTAGON:
-                constraints.append([(m * dims + c, direction[c]) for c in range(2)])
-                lower.append(-np.inf), upper.append(settings.h_norm)
-        for slack in range(n * dims, self.size):
-            constraints.append([(slack, 1.0)])
-            lower.append(0.0), upper.append(np.inf)
-        r, w, b = np.array(rows), np.array(weights), np.array(offsets)
-        self.P = sparse.csc_matrix(2.0 * (r.T * w) @ r)
-        self.q = 2.0 * (r.T * w) @ b
-        a = np.zeros((len(constraints), self.size))
-        for row, entries in enumerate(constraints):
-            for index, value in entries:
-                a[row, index] += value
-        self.A, self.l, self.u = sparse.csc_matrix(a), np.array(lower), np.array(upper)
+            d_j, g_j = _gradient(terms.p, terms.points[j])
+            drift = float(g_j @ np.asarray(terms.members[j].v[:dims], dtype=float)) * dt
+            rows = np.kron(ahead, g_j[None, :])
+            blocks.append((rows, d_j - terms.d_agents - horizon * drift, terms.weight_now[j]))
+            safety_rows.append(rows)
+            safety_lower.append(settings.safety - d_j + horizon * drift)
+        blocks.append((np.eye(steps), np.zeros(steps), values["MPC_R"]))
+        change = np.kron(np.eye(n) - np.eye(n, k=-1), np.eye(dims))
+        start = np.zeros(steps)
+        start[:dims] = -np.asarray(previous[:dims], dtype=float)  # h_0 − h_{−1}
+        blocks.append((change, start, values["MPC_S"]))
+        hessian, linear = np.zeros((self.size, self.size)), np.zeros(self.size)
+        for rows, offset, weight in blocks:
+            hessian[:steps, :steps] += 2.0 * weight * rows.T @ rows
+            linear[:steps] += 2.0 * weight * rows.T @ offset
+        slacks = slice(steps, self.size)
+        hessian[slacks, slacks] += 2.0 * values["MPC_SLACK"] * np.eye(self.size - steps)
+        # constraints: the box, the octagon, safety (+ its slack, slot j of step k at k·K + j), slack >= 0
+        octagon = np.zeros((8, dims))
+        octagon[:, :2] = _OCTAGON
+        blocks_a = [np.hstack([np.eye(steps), np.zeros((steps, self.size - steps))]),
+                    np.hstack([np.kron(np.eye(n), octagon), np.zeros((8 * n, self.size - steps))])]
+        lower = [np.full(steps, settings.h_min), np.full(8 * n, -np.inf)]
+        upper = [np.full(steps, settings.h_max), np.full(8 * n, settings.h_norm)]
+        for slot, (rows, low) in enumerate(zip(safety_rows, safety_lower)):
+            slack = np.zeros((n, self.size - steps))
+            slack[np.arange(n), np.arange(n) * self.k + slot] = 1.0
+            blocks_a.append(np.hstack([rows, slack]))
+            lower.append(low), upper.append(np.full(n, np.inf))
+        blocks_a.append(np.hstack([np.zeros((self.size - steps, steps)), np.eye(self.size - steps)]))
+        lower.append(np.zeros(self.size - steps)), upper.append(np.full(self.size - steps, np.inf))
+        self.P = np.triu(hessian)  # dense: the solver keeps one sparsity pattern per shape
+        self.q = linear
+        self.A = np.vstack(blocks_a)
+        self.l, self.u = np.concatenate(lower), np.concatenate(upper)
 
-    def solve(self, warm: np.ndarray | None) -> tuple[np.ndarray | None, str]:
-        solver = osqp.OSQP()
-        solver.setup(self.P, self.q, self.A, self.l, self.u, verbose=False, eps_abs=1e-5, eps_rel=1e-5,
-                     max_iter=4000, polishing=True)
-        if warm is not None and warm.size == self.size:
-            solver.warm_start(x=warm)
-        result = solver.solve(raise_error=False)
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return (self.n, self.dims, self.k)
+
+
+def _pattern(dense: np.ndarray) -> tuple[sparse.csc_matrix, np.ndarray, np.ndarray]:
+    """The matrix in CSC, and the (row, col) of its data in order."""
+    matrix = sparse.csc_matrix(dense)
+    coo = matrix.tocoo()
+    return matrix, coo.row, coo.col
+
+
+class QpSolver:
+    """OSQP set up once per problem shape (N, D, K) and parameter values, then updated in place every
+    tick: in OSQP's Python interface a new setup costs far more than the solve. Its sparsity pattern
+    is the structural one (every entry the shape can make non-zero, from `structure`), so an entry
+    that happens to be zero on one tick is simply a stored zero."""
+
+    SETTINGS = dict(verbose=False, eps_abs=1e-5, eps_rel=1e-5, max_iter=4000, polishing=True)
+
+    def __init__(self, shape: tuple[int, int, int], template: MpcProblem):
+        self.shape = shape
+        p, self._p_rows, self._p_cols = _pattern(template.P)
+        a, self._a_rows, self._a_cols = _pattern(template.A)
+        self.solver = osqp.OSQP()
+        self.solver.setup(p, template.q, a, template.l, template.u, **self.SETTINGS)
+
+    def solve(self, problem: MpcProblem, warm: np.ndarray | None) -> tuple[np.ndarray | None, str]:
+        self.solver.update(q=problem.q, l=problem.l, u=problem.u, Px=problem.P[self._p_rows, self._p_cols],
+                           Ax=problem.A[self._a_rows, self._a_cols])
+        if warm is not None and warm.size == problem.size:
+            self.solver.warm_start(x=warm)
+        result = self.solver.solve(raise_error=False)
         status = str(result.info.status)
         return (np.array(result.x) if status in _SOLVED else None), status
+
+
+def structure(settings: CostSettings, values, shape: tuple[int, int, int]) -> MpcProblem:
+    """A problem of this shape whose matrices are non-zero wherever the shape allows (target and
+    neighbours off every axis, the neighbours moving), so that its pattern holds every tick's."""
+    n, dims, k = shape
+    slant = np.array([0.3, 0.4, 0.5])
+    others = [AgentView(j + 1, tuple(slant * (j + 2)), tuple(slant)) for j in range(k)]
+    return MpcProblem(settings, {**values, "MPC_PREDICT": 1}, AgentView(0, (0.0, 0.0, 0.0)), others,
+                      tuple(-5.0 * slant), np.ones(3))
 
 
 class MpcPlanner(Planner):
@@ -135,19 +165,24 @@ class MpcPlanner(Planner):
 
     def __init__(self, params):
         super().__init__(params)
-        own_param_set(PARAMS, params)  # a bad value is refused now, not at the first tick
+        self.live = LiveParams(PARAMS, params)  # a bad value is refused now, not at the first tick
         self.reset()
 
     def reset(self) -> None:
+        self._solver: QpSolver | None = None
+        self._solver_values: dict = {}
         self._solution: np.ndarray | None = None
         self._previous = np.zeros(3)
         self.last_status = ""  # OSQP's status of the last tick, for telemetry and tests
 
     def plan(self, t: float, own: AgentView, neighbours: list[AgentView], target: Vec3) -> Vec3:
-        values = own_param_set(PARAMS, self.params)  # read each tick: PARAM_SET may change them
+        values = self.live.current()  # PARAM_SET may have changed them since the last tick
         settings = CostSettings.from_params(values)
         problem = MpcProblem(settings, values, own, neighbours, target, self._previous)
-        z, self.last_status = problem.solve(self._shifted(problem))
+        if self._solver is None or self._solver.shape != problem.shape or self._solver_values != values.values:
+            self._solver = QpSolver(problem.shape, structure(settings, values.values, problem.shape))
+            self._solver_values = dict(values.values)
+        z, self.last_status = self._solver.solve(problem, self._shifted(problem))
         if z is None:  # no answer from the solver: stay, and start cold next tick
             self._solution, self._previous = None, np.zeros(3)
             return (0.0, 0.0, 0.0)

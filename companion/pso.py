@@ -7,13 +7,14 @@ iteration evaluates every particle, which is where the speed comes from (docs/BE
 
 The update is the global-best PSO with an inertia weight (Shi & Eberhart's form):
     v <- w v + c1 r1 (pbest - x) + c2 r2 (gbest - x),   |v_k| <= vmax (hi_k - lo_k)
-    x <- x + v, then kept inside the box (a coordinate that leaves it is put on the wall and
-         its velocity zeroed) and, with max_norm, inside the ball |x| <= max_norm (pulled in
-         radially; the box must then contain the origin, so the pulled point stays in it)
+    x <- x + v, then kept inside the box (a coordinate that leaves it is put on the wall; its
+         velocity is kept, the pulls bring it back) and, with max_norm, inside the ball
+         |x| <= max_norm (pulled in radially; the box must then contain the origin, so the pulled
+         point stays in it)
 with r1, r2 uniform in [0, 1) per particle and coordinate. The thesis gives none of this (docs/
 thesis.md S6): the defaults w = 0.7298, c1 = c2 = 1.49618 are the usual constriction-equivalent
-coefficients, which converge without a velocity limit; vmax = 0.5 keeps the first iterations
-from leaving the box wholesale. Particles start uniform in the box (uniform in the ball, clipped
+coefficients (Clerc and Kennedy), which converge without a velocity limit, so vmax = 0 (none) by
+default. Particles start uniform in the box (uniform in the ball, clipped
 to the box, when max_norm is given) with zero velocity; `seed_points` (a warm start, the origin)
 replace the first particles, so the result is never worse than the best of them.
 
@@ -34,22 +35,22 @@ Cost = Callable[[np.ndarray], np.ndarray]
 @dataclass(frozen=True, slots=True)
 class PsoSettings:
     particles: int = 80  # the thesis's swarm size (§4.2.4)
-    iterations: int = 12
+    iterations: int = 8
     inertia: float = 0.7298  # w
     c1: float = 1.49618  # cognitive: pull to the particle's own best
     c2: float = 1.49618  # social: pull to the swarm's best
-    vmax: float = 0.5  # velocity limit per coordinate, a fraction of the box width
+    vmax: float = 0.0  # velocity limit per coordinate, a fraction of the box width; 0: none
 
     def __post_init__(self):
         if self.particles < 1 or self.iterations < 0:
             raise ValueError(f"PSO needs at least one particle and no negative iteration count, "
                              f"got {self.particles} particles, {self.iterations} iterations")
-        if self.vmax <= 0.0:
-            raise ValueError(f"PSO vmax must be positive, got {self.vmax}")
+        if self.vmax < 0.0:
+            raise ValueError(f"PSO vmax must be 0 (no limit) or positive, got {self.vmax}")
 
 
 def _into_ball(x: np.ndarray, radius: float) -> None:
-    """Pull the rows of x with norm above radius radially onto the ball (in place)."""
+    """Pull the rows of x (P, D) with norm above radius radially onto the ball (in place)."""
     norm = np.sqrt(np.einsum("pd,pd->p", x, x))
     np.maximum(norm, radius, out=norm)
     x *= (radius / norm)[:, None]
@@ -57,14 +58,15 @@ def _into_ball(x: np.ndarray, radius: float) -> None:
 
 def initial_swarm(lo: np.ndarray, hi: np.ndarray, particles: int, rng: np.random.Generator,
                   max_norm: float | None = None) -> np.ndarray:
-    """P points uniform in the box, or uniform in the ball of max_norm and clipped to the box."""
+    """P points (P, D) uniform in the box, or uniform in the ball of max_norm and clipped to the box."""
     d = lo.size
     if max_norm is None:
         return lo + (hi - lo) * rng.random((particles, d))
     direction = rng.standard_normal((particles, d))
-    direction /= np.maximum(np.linalg.norm(direction, axis=1), 1e-300)[:, None]
-    radius = max_norm * rng.random(particles) ** (1.0 / d)
-    return np.clip(direction * radius[:, None], lo, hi)
+    length = np.sqrt(np.einsum("pd,pd->p", direction, direction))
+    length /= max_norm * rng.random(particles) ** (1.0 / d)  # radius: uniform in volume
+    direction /= np.maximum(length, 1e-300)[:, None]
+    return np.clip(direction, lo, hi)
 
 
 def minimize_box(cost: Cost, lo, hi, settings: PsoSettings, rng: np.random.Generator,
@@ -80,40 +82,39 @@ def minimize_box(cost: Cost, lo, hi, settings: PsoSettings, rng: np.random.Gener
     if seed_points is not None:
         seeds = np.atleast_2d(np.asarray(seed_points, dtype=float))[:s.particles]
         x[:len(seeds)] = np.clip(seeds, lo, hi)
-        if max_norm is not None:
-            _into_ball(x[:len(seeds)], max_norm)
-    # a ball inside the box makes the box's walls unreachable: one projection instead of two
+    if max_norm is not None:
+        _into_ball(x, max_norm)
+    # numpy's price here is per call, not per number: the loop makes as few calls as it can (in
+    # place, no clip when the ball keeps the swarm off the walls, every random number drawn at once)
     walls = max_norm is None or max_norm > min(float(np.min(-lo)), float(np.min(hi)))
     v = np.zeros_like(x)
-    vmax = s.vmax * (hi - lo)
-    # every iteration's c1 r1 and c2 r2 in one draw: numpy's cost here is per call, not per number
-    pulls = rng.random((s.iterations, 2) + x.shape)
+    vmax = s.vmax * (hi - lo) if s.vmax > 0.0 else None
+    pulls = rng.random((s.iterations, 2) + x.shape)  # every iteration's r1, r2
     pulls[:, 0] *= s.c1
     pulls[:, 1] *= s.c2
-    f = cost(x)
-    best_x, best_f = x.copy(), f.copy()
-    g = int(np.argmin(best_f))
-    own, social = np.empty_like(x), np.empty_like(x)
+    best_f = np.asarray(cost(x), dtype=float)
+    best_x = x.copy()
+    g = int(best_f.argmin())
     for r in pulls:
-        np.subtract(best_x, x, out=own)
-        own *= r[0]
-        np.subtract(best_x[g], x, out=social)
-        social *= r[1]
+        pull = best_x - x
+        pull *= r[0]
         v *= s.inertia
-        v += own
-        v += social
-        np.minimum(v, vmax, out=v)  # two ufuncs: cheaper than np.clip's wrapper
-        np.maximum(v, -vmax, out=v)
+        v += pull
+        pull = best_x[g] - x
+        pull *= r[1]
+        v += pull
+        if vmax is not None:
+            np.minimum(v, vmax, out=v)
+            np.maximum(v, -vmax, out=v)
         x += v
         if walls:
-            out = (x < lo) | (x > hi)
-            np.clip(x, lo, hi, out=x)
-            v[out] = 0.0
+            np.maximum(x, lo, out=x)
+            np.minimum(x, hi, out=x)
         if max_norm is not None:
             _into_ball(x, max_norm)
         f = cost(x)
         better = f < best_f
         np.copyto(best_x, x, where=better[:, None])
-        np.minimum(best_f, f, out=best_f)
-        g = int(np.argmin(best_f))
+        np.copyto(best_f, f, where=better)
+        g = int(best_f.argmin())
     return best_x[g].copy(), float(best_f[g])

@@ -173,38 +173,41 @@ class AgentCost:
     def __init__(self, settings: CostSettings, terms: FormationTerms):
         self.settings, self.terms = settings, terms
         # the target first, then the neighbours: one distance matrix for all the terms
-        points = np.vstack([terms.target[None, :], terms.points])
-        self._desired = np.array([terms.d_target] + [terms.d_agents] * len(terms.points))
+        self._desired = np.array([terms.d_target] + [terms.d_agents] * len(terms.points))[:, None]
         self._weights = np.concatenate([[settings.rho], terms.delta * terms.weight_now])
         self._delta = terms.delta
         self._dims = settings.dims
-        self._p = terms.p
-        self._points = points
-        if self._dims == 2:  # in the plane a point is a complex number: abs() is the distance in one call
-            self._p_c = complex(terms.p[0], terms.p[1])
-            self._points_c = points[:, 0] + 1j * points[:, 1]
+        # (1 + k, dims): the points relative to p_i, so that a candidate h is compared with them directly
+        self._relative = np.vstack([terms.target[None, :], terms.points]) - terms.p
+        self._relative_c = (self._relative[:, 0] + 1j * self._relative[:, 1])[:, None]
 
     def distances(self, h: np.ndarray) -> np.ndarray:
-        """(P, 1 + k): the candidates' distances to the target, then to each member of Ξ'_i."""
-        if self._dims == 2:
-            if h.shape[1] == 2 and h.dtype == np.float64 and h.flags.c_contiguous:
-                x = h.view(np.complex128)[:, 0] + self._p_c
-            else:
-                x = (h[:, 0] + 1j * h[:, 1]) + self._p_c
-            return np.abs(self._points_c[None, :] - x[:, None])
-        diff = self._points[None, :, :] - (self._p + h[:, :3])[:, None, :]
-        return np.sqrt(np.einsum("pkd,pkd->pk", diff, diff))
+        """(1 + k, P): the candidates' distances to the target, then to each member of Ξ'_i."""
+        if self._dims == 2 and h.shape[1] == 2 and h.dtype == np.float64 and h.flags.c_contiguous:
+            # in the plane a point is a complex number: one subtraction and one abs() for all distances
+            return np.abs(self._relative_c - h.view(np.complex128)[:, 0])
+        d = self._relative[:, 0, None] - h[:, 0]
+        square = d * d
+        for axis in range(1, self._dims):
+            d = self._relative[:, axis, None] - h[:, axis]
+            d *= d
+            square += d
+        return np.sqrt(square, out=square)
 
     def __call__(self, h: np.ndarray) -> np.ndarray:
         distance = self.distances(h)
-        error = distance - self._desired
+        error = distance - self._desired if self.settings.aij_at_candidate else distance
+        if error is distance:
+            error -= self._desired  # distance is not needed again: in place
         if not self.settings.cost_literal:
             np.abs(error, out=error)
         if not self.settings.aij_at_candidate:
-            return error @ self._weights
+            return self._weights.dot(error)
         s = self.settings
-        weights = 1.0 + np.exp((s.safety - distance[:, 1:]) / s.sigma)
-        return s.rho * error[:, 0] + np.einsum("pk,pk,k->p", error[:, 1:], weights, self._delta)
+        weights = np.exp((s.safety - distance[1:]) / s.sigma)
+        weights += 1.0
+        weights *= error[1:]
+        return s.rho * error[0] + self._delta.dot(weights)
 
     def at_zero(self) -> float:
         """Λ_i(h = 0): where the agent stands."""

@@ -178,6 +178,7 @@ BENCH = {
     ".venv/bin/python bench/gestures.py --out docs/gestures": "--out {tmp}",
     ".venv/bin/python bench/pirouette.py --seeds 5 --figures docs/gestures":
         "--seeds 1 --airframes crazyflie --loops 1 --figures {tmp}",
+    ".venv/bin/python bench/pso.py": "--problems 3 --repeat 1",
 }
 # what each benchmark's table starts with (its header line)
 BENCH_TABLE = {
@@ -186,7 +187,7 @@ BENCH_TABLE = {
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
     "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
     "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)", "gestures.py": "session: reference pitch",
-    "pirouette.py": "lost max m",
+    "pirouette.py": "lost max m", "pso.py": "µs per step wall",
 }
 
 # Commands that run to their end, as written, in the scratch directory (test_finishing_commands).
@@ -237,6 +238,7 @@ CANNOT_RUN = {
     "pip install pyinstrument; pyinstrument -m missions.cli run SCENARIO": "needs PyPI; not a dependency",
     "pip install py-spy": "needs PyPI; not a dependency (bench/sitl_mavlink.py --profile uses it)",
     "pip install 'quatstack[cluster]'": "needs PyPI; the cluster extra (distributed) is in the dev install, make setup",
+    ".venv/bin/pip install -e '.[bench]'": "needs PyPI; pyswarms, for bench/pso.py only (which runs without it, in BENCH)",
     "docs/bridges.md: companion board (Raspberry Pi, Jetson)              PX4 flight controller":
         "a wiring diagram: a companion on a serial port (/dev/ttyAMA0) of a real PX4 board",
 }
@@ -545,6 +547,7 @@ PYTHON.update({
     "docs/bridges.md: import numpy as np": None,  # test_rotorpy_driver_flies_with_the_companion
     "docs/GESTURES.md: from companion.control.base import VehicleState": (
         "", "", r"^\['climb', 'loop', 'brake', 'return'\] back at the start after \d+\.\d s$"),
+    "docs/FLEETS.md: from companion.planners import make_planner": ("", "print('h =', h)\n", r"^h = \(-?0\.\d+, "),
 })
 
 # Runs a block as the REPL would: top-level `await` allowed, a last expression printed.

@@ -169,7 +169,7 @@ def test_h_z_is_zero_in_the_plane_and_bounded_by_the_box_in_3d():
 
 
 def test_item7_the_dead_band_is_tested_where_the_agent_stands():
-    """An agent 0.3 m inside its place. Tested at h = 0 (Λ_i = 1.5): it moves, then stops there.
+    """An agent 0.3 m inside its place. Tested at h = 0 (Λ_i ≈ 2): it moves, then stops there.
     Tested at h*: one step reaches Λ_i < Λ_iMIN, so it never takes that step."""
     fleet = triangle()
     own = at(1, 1.7, 0.0)

@@ -9,6 +9,7 @@ every parameter name it quotes is one a controller, the estimator or the vehicle
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
 from pathlib import Path
@@ -16,6 +17,8 @@ from pathlib import Path
 import pytest
 
 from companion.control import CONTROLLER_NAMES, vehicle_param_specs
+from companion import planners
+from companion.planners import PLANNER_NAMES, planner_class
 
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "thesis.md"
@@ -144,6 +147,11 @@ def test_named_tests_exist(doc):
     assert not missing, "\n".join(missing)
 
 
+def planner_module_exists(name: str) -> bool:
+    """A registered planner whose module is in this checkout (the baselines may come later)."""
+    return importlib.util.find_spec(planners._REGISTRY[name].split(":")[0]) is not None
+
+
 def test_quoted_parameter_names_exist():
     import companion.control.common as common
     import companion.control.sliding_mode as sliding_mode
@@ -151,6 +159,7 @@ def test_quoted_parameter_names_exist():
     from companion.vehicle import Vehicle
     params = {p.name for name in CONTROLLER_NAMES for p in vehicle_param_specs(name)}
     params |= {p.name for p in Vehicle.PARAMS}  # the flight logic's and its modes' (THROW's TH_*)
+    params |= {p.name for name in PLANNER_NAMES if planner_module_exists(name) for p in planner_class(name).PARAMS}
     constants = {n for module in (common, sliding_mode) for n in vars(module) if n.isupper()}
 
     def known(token: str) -> bool:

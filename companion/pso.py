@@ -49,9 +49,19 @@ class PsoSettings:
             raise ValueError(f"PSO vmax must be 0 (no limit) or positive, got {self.vmax}")
 
 
+def _norms(x: np.ndarray) -> np.ndarray:
+    """The norm of each row of x (P, D), in as few numpy calls as the shape allows."""
+    if x.shape[1] == 2 and x.flags.c_contiguous:
+        return np.abs(x.view(np.complex128)[:, 0])  # a row (a, b) read as a + ib
+    square = x[:, 0] * x[:, 0]
+    for axis in range(1, x.shape[1]):
+        square += x[:, axis] * x[:, axis]
+    return np.sqrt(square, out=square)
+
+
 def _into_ball(x: np.ndarray, radius: float) -> None:
     """Pull the rows of x (P, D) with norm above radius radially onto the ball (in place)."""
-    norm = np.sqrt(np.einsum("pd,pd->p", x, x))
+    norm = _norms(x)
     np.maximum(norm, radius, out=norm)
     x *= (radius / norm)[:, None]
 
@@ -63,7 +73,7 @@ def initial_swarm(lo: np.ndarray, hi: np.ndarray, particles: int, rng: np.random
     if max_norm is None:
         return lo + (hi - lo) * rng.random((particles, d))
     direction = rng.standard_normal((particles, d))
-    length = np.sqrt(np.einsum("pd,pd->p", direction, direction))
+    length = _norms(direction)
     length /= max_norm * rng.random(particles) ** (1.0 / d)  # radius: uniform in volume
     direction /= np.maximum(length, 1e-300)[:, None]
     return np.clip(direction, lo, hi)

@@ -222,7 +222,7 @@ def clip_step(settings: CostSettings, h) -> Vec3:
     """h kept in the box (4.34) and shortened to ‖h‖_max, as a 3-vector (h_z = 0 in the plane)."""
     v = np.zeros(3)
     v[:settings.dims] = np.clip(np.asarray(h, dtype=float)[:settings.dims], settings.h_min, settings.h_max)
-    norm = float(np.linalg.norm(v))
+    norm = math.hypot(*v)
     if norm > settings.h_norm:
         v *= settings.h_norm / norm
     return (float(v[0]), float(v[1]), float(v[2]))

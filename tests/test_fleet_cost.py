@@ -242,3 +242,10 @@ def test_bad_values_are_refused_when_the_planner_is_built():
         PsoPlanner({"FRM_H_MIN": 0.2})
     with pytest.raises(ParamError, match="PSO_PARTICLES"):
         PsoPlanner({"PSO_PARTICLES": 0})
+
+
+@pytest.mark.parametrize("readings", [{}, {"cost_literal": True}, {"aij_at_candidate": True}, {"plan_3d": True}])
+def test_the_cost_where_the_agent_stands_is_the_swarm_cost_at_h_0(readings):
+    fleet = random_starts(7, n=4) + [at(9, 0.5, 0.5, healthy=False)]
+    cost = agent_cost(CostSettings(neighbours=0, **readings), fleet[0], fleet[1:], TARGET)
+    assert cost.at_zero() == pytest.approx(float(cost(np.zeros((1, 3)))[0]), rel=1e-12)

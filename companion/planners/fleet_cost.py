@@ -151,6 +151,7 @@ class FormationTerms:
     points: np.ndarray  # (k, dims) their positions p_j
     d_agents: float  # d_ij
     delta: np.ndarray  # (k,) δ_j: 1 healthy, 0 faulty (4.35)-(4.37)
+    distance_now: np.ndarray  # (k,) today's d_ij(t) = ‖p_j − p_i‖
     weight_now: np.ndarray  # (k,) a_ij at today's d_ij(t) (4.31)
 
 
@@ -161,10 +162,11 @@ def formation_terms(settings: CostSettings, own: AgentView, neighbours: list[Age
     d_ip, d_ij = desired_distances(settings, 1 + sum(1 for n in neighbours if n.healthy))
     here = _flat(own.p, dims)
     points = [_flat(n.p, dims) for n in members]
-    weight_now = [1.0 + math.exp((settings.safety - math.dist(here, q)) / settings.sigma) for q in points]
+    now = [math.dist(here, q) for q in points]
+    weight_now = [1.0 + math.exp((settings.safety - d) / settings.sigma) for d in now]
     return FormationTerms(np.array(here), np.array(_flat(target, dims)), d_ip, tuple(members),
                           np.array(points).reshape(len(members), dims), d_ij,
-                          np.array([1.0 if n.healthy else 0.0 for n in members]), np.array(weight_now))
+                          np.array([1.0 if n.healthy else 0.0 for n in members]), np.array(now), np.array(weight_now))
 
 
 class AgentCost:
@@ -210,8 +212,13 @@ class AgentCost:
         return s.rho * error[0] + self._delta.dot(weights)
 
     def at_zero(self) -> float:
-        """Λ_i(h = 0): where the agent stands."""
-        return float(self(np.zeros((1, self._dims)))[0])
+        """Λ_i(h = 0): where the agent stands (there a_ij is today's in either reading), on floats."""
+        t, literal = self.terms, self.settings.cost_literal
+        error = [math.dist(t.target.tolist(), t.p.tolist()) - t.d_target] + [d - t.d_agents for d in t.distance_now.tolist()]
+        if not literal:
+            error = [abs(e) for e in error]
+        weights = [self.settings.rho] + (t.delta * t.weight_now).tolist()
+        return math.fsum(w * e for w, e in zip(weights, error))
 
 
 def agent_cost(settings: CostSettings, own: AgentView, neighbours: list[AgentView], target: Vec3) -> AgentCost:

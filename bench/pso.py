@@ -59,7 +59,8 @@ def best_times(runs: dict, cases: list, repeat: int) -> dict:
             for name, run in runs.items():
                 w0, c0 = time.perf_counter(), time.process_time()
                 run(case)
-                best[name] = [min(best[name][0], time.perf_counter() - w0), min(best[name][1], time.process_time() - c0)]
+                w1, c1 = time.perf_counter(), time.process_time()
+                best[name] = [min(best[name][0], w1 - w0), min(best[name][1], c1 - c0)]
         for name in runs:
             wall[name].append(best[name][0])
             cpu[name].append(best[name][1])

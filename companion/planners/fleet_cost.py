@@ -214,7 +214,8 @@ class AgentCost:
     def at_zero(self) -> float:
         """Λ_i(h = 0): where the agent stands (there a_ij is today's in either reading), on floats."""
         t, literal = self.terms, self.settings.cost_literal
-        error = [math.dist(t.target.tolist(), t.p.tolist()) - t.d_target] + [d - t.d_agents for d in t.distance_now.tolist()]
+        error = [math.dist(t.target.tolist(), t.p.tolist()) - t.d_target]
+        error += [d - t.d_agents for d in t.distance_now.tolist()]
         if not literal:
             error = [abs(e) for e in error]
         weights = [self.settings.rho] + (t.delta * t.weight_now).tolist()

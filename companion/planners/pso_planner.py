@@ -26,7 +26,8 @@ PSO_PARAMS = [
     Param("PSO_W", 0.7298, "", "inertia weight w", min=0.0, max=2.0),
     Param("PSO_C1", 1.49618, "", "cognitive coefficient c1 (pull to a particle's own best)", min=0.0, max=10.0),
     Param("PSO_C2", 1.49618, "", "social coefficient c2 (pull to the swarm's best)", min=0.0, max=10.0),
-    Param("PSO_VMAX", 0.0, "", "velocity limit per coordinate, a fraction of the box width (0: none)", min=0.0, max=10.0),
+    Param("PSO_VMAX", 0.0, "", "velocity limit per coordinate, a fraction of the box width (0: none)",
+          min=0.0, max=10.0),
     Param("PSO_SEED", 0, "", "seed of the particles' generator (with the agent's sysid)", min=0, max=2**31 - 1,
           integer=True),
 ]

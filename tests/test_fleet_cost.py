@@ -249,3 +249,14 @@ def test_the_cost_where_the_agent_stands_is_the_swarm_cost_at_h_0(readings):
     fleet = random_starts(7, n=4) + [at(9, 0.5, 0.5, healthy=False)]
     cost = agent_cost(CostSettings(neighbours=0, **readings), fleet[0], fleet[1:], TARGET)
     assert cost.at_zero() == pytest.approx(float(cost(np.zeros((1, 3)))[0]), rel=1e-12)
+
+
+def test_a_garbled_neighbour_is_left_out_and_a_garbled_own_position_refused():
+    fleet = random_starts(8)
+    nan = at(4, math.nan, 0.0)
+    assert PsoPlanner({}).plan(0.0, fleet[0], fleet[1:] + [nan], TARGET) == PsoPlanner({}).plan(
+        0.0, fleet[0], fleet[1:], TARGET)
+    with pytest.raises(ValueError, match="finite"):
+        PsoPlanner({}).plan(0.0, nan, fleet, TARGET)
+    with pytest.raises(ValueError, match="finite"):
+        PsoPlanner({}).plan(0.0, fleet[0], fleet[1:], (math.inf, 0.0, 0.0))

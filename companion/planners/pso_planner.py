@@ -7,11 +7,15 @@ the ball ‖h‖ <= ‖h‖_max, by the swarm of companion/pso.py (docs/FLEETS.m
 Dead-band (docs/thesis.md S6 item 7): when Λ_i(h = 0) < Λ_iMIN the agent stays, h* = 0, and no
 swarm is flown. Otherwise the swarm starts with two seed particles, h = 0 (so the answer is never
 worse than staying) and the previous tick's h* (the fleet moves smoothly, so it is a good guess).
-The generator is seeded from PSO_SEED and the agent's sysid (agents of one fleet draw different
-particles, each run is repeatable); reset() starts it again.
+A neighbour whose position is not finite is left out; a non-finite own position or target is
+refused (ValueError), for the mode to decide. The generator is seeded from PSO_SEED and the
+agent's sysid (agents of one fleet draw different particles, each run is repeatable); reset()
+starts it again.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -66,6 +70,9 @@ class PsoPlanner(Planner):
         return self._cached
 
     def plan(self, t: float, own: AgentView, neighbours: list[AgentView], target: Vec3) -> Vec3:
+        if not all(math.isfinite(c) for c in (*own.p, *target)):
+            raise ValueError(f"pso planner: own position {own.p} and target {target} must be finite")
+        neighbours = [n for n in neighbours if all(math.isfinite(c) for c in n.p)]  # a garbled report
         settings, swarm, seed = self._settings()
         if self._rng is None:
             self._rng = np.random.default_rng([seed, own.sysid])

@@ -32,8 +32,8 @@ PSO_PARAMS = [
     Param("PSO_C2", 1.49618, "", "social coefficient c2 (pull to the swarm's best)", min=0.0, max=10.0),
     Param("PSO_VMAX", 0.0, "", "velocity limit per coordinate, a fraction of the box width (0: none)",
           min=0.0, max=10.0),
-    Param("PSO_SEED", 0, "", "seed of the particles' generator (with the agent's sysid)", min=0, max=2**31 - 1,
-          integer=True),
+    Param("PSO_SEED", 0, "", "seed of the particles' generator, with the agent's sysid (read when the planner "
+          "starts or is reset)", min=0, max=2**31 - 1, integer=True),
 ]
 
 PARAMS = FLEET_COST_PARAMS + PSO_PARAMS

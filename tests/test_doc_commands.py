@@ -152,6 +152,7 @@ BENCH = {
     ".venv/bin/python bench/quat_ops.py": "--repeat 1 --number 200",
     ".venv/bin/python bench/controller_cost.py": "--calls 200 --repeat 1",
     ".venv/bin/python bench/kalman_cost.py": "--calls 200 --repeat 1",
+    ".venv/bin/python bench/pso.py": "--problems 3 --repeat 1",
     ".venv/bin/python bench/controllers.py": "--only state_feedback --duration 0.3 --out {tmp}",
     ".venv/bin/python bench/onboard_tick.py": "--frames 200 --repeat 1",
     ".venv/bin/python bench/jsbsim_rotor_curve.py": "--settle 0.05",
@@ -178,16 +179,15 @@ BENCH = {
     ".venv/bin/python bench/gestures.py --out docs/gestures": "--out {tmp}",
     ".venv/bin/python bench/pirouette.py --seeds 5 --figures docs/gestures":
         "--seeds 1 --airframes crazyflie --loops 1 --figures {tmp}",
-    ".venv/bin/python bench/pso.py": "--problems 3 --repeat 1",
 }
 # what each benchmark's table starts with (its header line)
 BENCH_TABLE = {
-    "sim_speed.py": "physics steps/s", "quat_ops.py": "numpy/pure", "controller_cost.py": "us/update",
+    "sim_speed.py": "physics steps/s", "pso.py": "µs per step wall", "quat_ops.py": "numpy/pure", "controller_cost.py": "us/update",
     "kalman_cost.py": "filterpy µs", "controllers.py": "wrote", "onboard_tick.py": "µs per frame",
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
     "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
     "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)", "gestures.py": "session: reference pitch",
-    "pirouette.py": "lost max m", "pso.py": "µs per step wall",
+    "pirouette.py": "lost max m",
 }
 
 # Commands that run to their end, as written, in the scratch directory (test_finishing_commands).

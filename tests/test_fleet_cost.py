@@ -169,7 +169,7 @@ def test_h_z_is_zero_in_the_plane_and_bounded_by_the_box_in_3d():
 
 
 def test_item7_the_dead_band_is_tested_where_the_agent_stands():
-    """An agent 0.3 m inside its place. Tested at h = 0 (Λ_i = 1.5): it moves, then stops there.
+    """An agent 0.3 m inside its place. Tested at h = 0 (Λ_i ≈ 2): it moves, then stops there.
     Tested at h*: one step reaches Λ_i < Λ_iMIN, so it never takes that step."""
     fleet = triangle()
     own = at(1, 1.7, 0.0)
@@ -242,3 +242,21 @@ def test_bad_values_are_refused_when_the_planner_is_built():
         PsoPlanner({"FRM_H_MIN": 0.2})
     with pytest.raises(ParamError, match="PSO_PARTICLES"):
         PsoPlanner({"PSO_PARTICLES": 0})
+
+
+@pytest.mark.parametrize("readings", [{}, {"cost_literal": True}, {"aij_at_candidate": True}, {"plan_3d": True}])
+def test_the_cost_where_the_agent_stands_is_the_swarm_cost_at_h_0(readings):
+    fleet = random_starts(7, n=4) + [at(9, 0.5, 0.5, healthy=False)]
+    cost = agent_cost(CostSettings(neighbours=0, **readings), fleet[0], fleet[1:], TARGET)
+    assert cost.at_zero() == pytest.approx(float(cost(np.zeros((1, 3)))[0]), rel=1e-12)
+
+
+def test_a_garbled_neighbour_is_left_out_and_a_garbled_own_position_refused():
+    fleet = random_starts(8)
+    nan = at(4, math.nan, 0.0)
+    assert PsoPlanner({}).plan(0.0, fleet[0], fleet[1:] + [nan], TARGET) == PsoPlanner({}).plan(
+        0.0, fleet[0], fleet[1:], TARGET)
+    with pytest.raises(ValueError, match="finite"):
+        PsoPlanner({}).plan(0.0, nan, fleet, TARGET)
+    with pytest.raises(ValueError, match="finite"):
+        PsoPlanner({}).plan(0.0, fleet[0], fleet[1:], (math.inf, 0.0, 0.0))

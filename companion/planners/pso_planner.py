@@ -7,11 +7,15 @@ the ball ‖h‖ <= ‖h‖_max, by the swarm of companion/pso.py (docs/FLEETS.m
 Dead-band (docs/thesis.md S6 item 7): when Λ_i(h = 0) < Λ_iMIN the agent stays, h* = 0, and no
 swarm is flown. Otherwise the swarm starts with two seed particles, h = 0 (so the answer is never
 worse than staying) and the previous tick's h* (the fleet moves smoothly, so it is a good guess).
-The generator is seeded from PSO_SEED and the agent's sysid (agents of one fleet draw different
-particles, each run is repeatable); reset() starts it again.
+A neighbour whose position is not finite is left out; a non-finite own position or target is
+refused (ValueError), for the mode to decide. The generator is seeded from PSO_SEED and the
+agent's sysid (agents of one fleet draw different particles, each run is repeatable); reset()
+starts it again.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -22,13 +26,14 @@ from companion.pso import PsoSettings, minimize_box
 
 PSO_PARAMS = [
     Param("PSO_PARTICLES", 80, "", "particles in the swarm", min=1, max=10000, integer=True, thesis="§4.2.4"),
-    Param("PSO_ITERS", 12, "", "swarm iterations per planning step", min=0, max=10000, integer=True),
+    Param("PSO_ITERS", 8, "", "swarm iterations per planning step", min=0, max=10000, integer=True),
     Param("PSO_W", 0.7298, "", "inertia weight w", min=0.0, max=2.0),
     Param("PSO_C1", 1.49618, "", "cognitive coefficient c1 (pull to a particle's own best)", min=0.0, max=10.0),
     Param("PSO_C2", 1.49618, "", "social coefficient c2 (pull to the swarm's best)", min=0.0, max=10.0),
-    Param("PSO_VMAX", 0.5, "", "velocity limit per coordinate, a fraction of the box width", min=0.01, max=10.0),
-    Param("PSO_SEED", 0, "", "seed of the particles' generator (with the agent's sysid)", min=0, max=2**31 - 1,
-          integer=True),
+    Param("PSO_VMAX", 0.0, "", "velocity limit per coordinate, a fraction of the box width (0: none)",
+          min=0.0, max=10.0),
+    Param("PSO_SEED", 0, "", "seed of the particles' generator, with the agent's sysid (read when the planner "
+          "starts or is reset)", min=0, max=2**31 - 1, integer=True),
 ]
 
 PARAMS = FLEET_COST_PARAMS + PSO_PARAMS
@@ -65,6 +70,9 @@ class PsoPlanner(Planner):
         return self._cached
 
     def plan(self, t: float, own: AgentView, neighbours: list[AgentView], target: Vec3) -> Vec3:
+        if not all(math.isfinite(c) for c in (*own.p, *target)):
+            raise ValueError(f"pso planner: own position {own.p} and target {target} must be finite")
+        neighbours = [n for n in neighbours if all(math.isfinite(c) for c in n.p)]  # a garbled report
         settings, swarm, seed = self._settings()
         if self._rng is None:
             self._rng = np.random.default_rng([seed, own.sysid])

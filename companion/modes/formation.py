@@ -100,6 +100,18 @@ class Formation(Mode):
 
     # -- switching
 
+    def check(self, **args):
+        why = self._planner_missing()
+        return self.ctx.deny(f"Formation denied: {why}") if why else None
+
+    def _planner_missing(self) -> str | None:
+        name = PLANNER_NAMES[int(self.ctx.params["FRM_PLANNER"])]
+        try:
+            planner_class(name)
+        except ImportError:
+            return f"planner {name} (FRM_PLANNER) is not in this build"
+        return None
+
     def enter(self, **args):
         ctx = self.ctx
         state = ctx.state
@@ -162,9 +174,15 @@ class Formation(Mode):
     # -- the planner loop
 
     def _planner(self):
+        """The planner FRM_PLANNER names (built again when it changes; one missing from this build
+        leaves the previous one flying, with a warning)."""
         index = int(self.ctx.params["FRM_PLANNER"])
         if index != self.planner_index:
-            self.planner = make_planner(PLANNER_NAMES[index], self.ctx.params)
+            why = self._planner_missing()
+            if why is None or self.planner is None:
+                self.planner = make_planner(PLANNER_NAMES[index], self.ctx.params)
+            else:
+                self.ctx.text(Severity.WARNING, f"Formation: {why}, keeping {self.planner.NAME}")
             self.planner_index = index
         return self.planner
 

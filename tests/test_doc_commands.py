@@ -178,6 +178,7 @@ BENCH = {
     ".venv/bin/python bench/gestures.py --out docs/gestures": "--out {tmp}",
     ".venv/bin/python bench/pirouette.py --seeds 5 --figures docs/gestures":
         "--seeds 1 --airframes crazyflie --loops 1 --figures {tmp}",
+    ".venv/bin/python bench/formation_scenarios.py": "formation3 --duration 1",
 }
 # what each benchmark's table starts with (its header line)
 BENCH_TABLE = {
@@ -186,7 +187,7 @@ BENCH_TABLE = {
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
     "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
     "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)", "gestures.py": "session: reference pitch",
-    "pirouette.py": "lost max m",
+    "pirouette.py": "lost max m", "formation_scenarios.py": "| scenario | agents",
 }
 
 # Commands that run to their end, as written, in the scratch directory (test_finishing_commands).
@@ -212,6 +213,8 @@ ELSEWHERE = {
     'docs/scenarios.md: name = "windy_hover"':
         "tests/test_scenarios_cli.py::test_the_documented_example_scenario_loads_and_flies",
     "docs/campaigns.md: [campaign]": "tests/test_campaign.py::test_the_documented_campaign_table_loads_and_flies",
+    "docs/scenarios.md: [peers]": "tests/test_formation.py::test_the_documented_fleet_tables_load_and_fly",
+    "docs/scenarios.md: [[vehicles.commands]]": "tests/test_formation.py::test_the_documented_fleet_tables_load_and_fly",
     ".venv/bin/python -m missions.armband_script":
         "tests/test_armband.py::test_the_regeneration_command_writes_both_recordings",
     'docs/GESTURES.md: {"t": 12.34, "q": [0.996195, 0.0, 0.087156, 0.0], "emg": [3, -5, 2, 0, -1, 7, -4, 1], "pose": 0}':

@@ -4,7 +4,9 @@ heard, flown by `quatstack run`'s runner through the one onboard tick."""
 
 from __future__ import annotations
 
-import math
+import re
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,7 +16,7 @@ from companion.planners import PLANNER_NAMES, planner_class
 from companion.vehicle import MAV_STATE_EMERGENCY
 from missions.peer_channel import PeerChannel
 from missions.runner import run_scenario
-from missions.scenario import resolve_scenario_path, scenario_from_dict
+from missions.scenario import load_scenario, resolve_scenario_path, scenario_from_dict
 from vocabulary.toml_schema import ConfigError, read_toml
 
 D_TGT, D_AGT, SAFETY = 2.0, 3.464, 0.5  # §4.2.3: d_ip, d_ij of the triangle, c
@@ -178,3 +180,23 @@ def test_formation_is_px4_mode_15_and_answers_user_2_and_user_3():
     assert mode.PX4 == (FORMATION_MAIN, 0) == (15, 0) and mode.SELECTABLE and mode.ENTER_ON_ARMING
     assert set(mode.COMMANDS) == {31011, 31012}
     assert all(len(name) <= 10 for name in mode.TELEMETRY)
+
+
+def test_the_documented_fleet_tables_load_and_fly():
+    """docs/scenarios.md's `[peers]` and `[[vehicles.commands]]` examples, in a two-vehicle file."""
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "scenarios.md").read_text()
+    blocks = {b.splitlines()[0]: b for b in re.findall(r"^```toml\n(.*?)^```", doc, re.S | re.M)}
+    vehicle = '[[vehicles]]\nairframe = "ardrone2"\nposition = [{x}, 0.0, 0.0]\nmode = "FORMATION"\n'
+    text = ("duration = 2.0\n[[targets]]\nposition = [0.0, 0.0]\n" + blocks["[peers]"] + vehicle.format(x=-2.0)
+            + blocks["[[vehicles.commands]]"] + vehicle.format(x=2.0))
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder, "fleet.toml")
+        path.write_text(text)
+        sc = load_scenario(path)
+    assert sc.peers == {"rate": 10.0, "loss": 0.2, "delay": 0.1, "jitter": 0.02}
+    assert [(c["at"], c["command"], c["params"]) for c in sc.vehicles[0].commands] == [
+        (20.0, MAV_CMD_USER_3, (1.0,)), (25.0, MAV_CMD_USER_2, (0.0, 0.0, 0.0, 0.0, 4.0, -4.0))]
+    seen = {}
+    run_scenario(sc, on_tick=lambda t, pilots: seen.setdefault("p", pilots))
+    first, second = seen["p"]
+    assert first.vehicle.contacts.get(2).kind == 2 and second.vehicle.contacts.get(1).kind == 2  # they hear each other

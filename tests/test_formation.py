@@ -67,6 +67,19 @@ def test_three_agents_form_the_triangle_and_never_come_closer_than_c():
         assert log["tm_FRM_FAULT"][-1] == 0
 
 
+def test_a_lossy_slow_link_still_forms_the_triangle_safely():
+    """20 % of the peer messages lost, 100 ms late +- 20 ms: the agents plan on older, extrapolated
+    positions and still form the triangle without coming closer than c."""
+    result = run_scenario(scenario("formation3", peers={"rate": 10.0, "loss": 0.2, "delay": 0.1, "jitter": 0.02}))
+    p = positions(result)
+    t = result.logs["agent1"]["t"]
+    end = t >= t[-1] - 2.0
+    assert np.all(np.abs(target_distances(p)[:, end] - D_TGT) < 0.1)
+    for pair, d in pair_distances(p, range(3)).items():
+        assert np.all(np.abs(d[end] - D_AGT) < 0.15), (pair, d[-1])
+        assert d.min() > SAFETY
+
+
 def test_the_faulty_agent_lands_says_so_and_the_other_two_reform():
     seen = {}
     result = run_scenario(scenario("formation_faulty"), on_tick=lambda t, pilots: seen.setdefault("pilots", pilots))

@@ -5,8 +5,8 @@ displacement is h* = p_d - p, and (4.28) reads F_u = +K_pt h* - K_dt p_dot - m g
 the planned point that damps the velocity itself (no velocity reference, no feed-forward). The
 sign is the coherent reading: h* = p_d - p, so (3.30)'s -K_pt (p - p_d) is +K_pt h*; the printed
 -K_pt h* (FPD_SIGN_LIT = 1) pushes the vehicle away from its reference and diverges. The torque is
-(3.31) on the attitude (2.40)-(2.41) gives the force, as state_feedback's (the heading is the
-reference's; (4.29) writes it with the thrust alignment alone, i.e. heading 0).
+(3.31), state_feedback's, toward the attitude (2.40)-(2.41) that gives the force; the heading is the
+reference's ((4.29) writes the attitude as the thrust alignment alone, i.e. heading 0).
 """
 
 from __future__ import annotations

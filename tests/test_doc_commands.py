@@ -152,6 +152,7 @@ BENCH = {
     ".venv/bin/python bench/quat_ops.py": "--repeat 1 --number 200",
     ".venv/bin/python bench/controller_cost.py": "--calls 200 --repeat 1",
     ".venv/bin/python bench/kalman_cost.py": "--calls 200 --repeat 1",
+    ".venv/bin/python bench/pso.py": "--problems 3 --repeat 1",
     ".venv/bin/python bench/controllers.py": "--only state_feedback --duration 0.3 --out {tmp}",
     ".venv/bin/python bench/onboard_tick.py": "--frames 200 --repeat 1",
     ".venv/bin/python bench/jsbsim_rotor_curve.py": "--settle 0.05",
@@ -176,17 +177,21 @@ BENCH = {
         "--figures {tmp}/figures",
     ".venv/bin/python bench/campaign.py": "--trials 2 --repeat 1",
     ".venv/bin/python bench/gestures.py --out docs/gestures": "--out {tmp}",
+    ".venv/bin/python bench/fleets.py --trials 20 --seed 0":
+        "--trials 1 --duration 6 --out {tmp} --doc {tmp}/FLEETS.md --figures {tmp}/figures",
     ".venv/bin/python bench/pirouette.py --seeds 5 --figures docs/gestures":
         "--seeds 1 --airframes crazyflie --loops 1 --figures {tmp}",
+    ".venv/bin/python bench/formation_scenarios.py": "formation3 --duration 1",
 }
 # what each benchmark's table starts with (its header line)
 BENCH_TABLE = {
-    "sim_speed.py": "physics steps/s", "quat_ops.py": "numpy/pure", "controller_cost.py": "us/update",
+    "sim_speed.py": "physics steps/s", "pso.py": "µs per step wall", "quat_ops.py": "numpy/pure", "controller_cost.py": "us/update",
     "kalman_cost.py": "filterpy µs", "controllers.py": "wrote", "onboard_tick.py": "µs per frame",
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
     "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
     "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)", "gestures.py": "session: reference pitch",
-    "pirouette.py": "lost max m",
+    "fleets.py": "| method | converged",
+    "pirouette.py": "lost max m", "formation_scenarios.py": "| scenario | agents",
 }
 
 # Commands that run to their end, as written, in the scratch directory (test_finishing_commands).
@@ -212,6 +217,8 @@ ELSEWHERE = {
     'docs/scenarios.md: name = "windy_hover"':
         "tests/test_scenarios_cli.py::test_the_documented_example_scenario_loads_and_flies",
     "docs/campaigns.md: [campaign]": "tests/test_campaign.py::test_the_documented_campaign_table_loads_and_flies",
+    "docs/scenarios.md: [peers]": "tests/test_formation.py::test_the_documented_fleet_tables_load_and_fly",
+    "docs/scenarios.md: [[vehicles.commands]]": "tests/test_formation.py::test_the_documented_fleet_tables_load_and_fly",
     ".venv/bin/python -m missions.armband_script":
         "tests/test_armband.py::test_the_regeneration_command_writes_both_recordings",
     'docs/GESTURES.md: {"t": 12.34, "q": [0.996195, 0.0, 0.087156, 0.0], "emg": [3, -5, 2, 0, -1, 7, -4, 1], "pose": 0}':
@@ -229,6 +236,8 @@ CANNOT_RUN = {
     "make toss": "the full toss campaign (8000 trials, hours); its two benches run reduced in BENCH",
     "make setup": "it rebuilds the .venv the tests run from; test_make_targets checks the target",
     "make gestures": "it rewrites docs/gestures/*.png in the checkout; its bench runs in BENCH into a scratch dir",
+    "make fleets": "it rewrites docs/FLEETS.md's study table and docs/fleets/*.png (60 flights, minutes); its bench "
+                   "runs in BENCH into a scratch dir",
     "pip install -e '.[dev]'": "make setup's install (above)",
     "pip install -e .": "make setup's install (above)",
     "python setup.py build_ext --inplace": "rebuilds the C step the running tests have loaded; "
@@ -237,6 +246,7 @@ CANNOT_RUN = {
     "pip install pyinstrument; pyinstrument -m missions.cli run SCENARIO": "needs PyPI; not a dependency",
     "pip install py-spy": "needs PyPI; not a dependency (bench/sitl_mavlink.py --profile uses it)",
     "pip install 'quatstack[cluster]'": "needs PyPI; the cluster extra (distributed) is in the dev install, make setup",
+    ".venv/bin/pip install -e '.[bench]'": "needs PyPI; pyswarms, for bench/pso.py only (which runs without it, in BENCH)",
     "docs/bridges.md: companion board (Raspberry Pi, Jetson)              PX4 flight controller":
         "a wiring diagram: a companion on a serial port (/dev/ttyAMA0) of a real PX4 board",
 }
@@ -545,6 +555,7 @@ PYTHON.update({
     "docs/bridges.md: import numpy as np": None,  # test_rotorpy_driver_flies_with_the_companion
     "docs/GESTURES.md: from companion.control.base import VehicleState": (
         "", "", r"^\['climb', 'loop', 'brake', 'return'\] back at the start after \d+\.\d s$"),
+    "docs/FLEETS.md: from companion.planners import make_planner": ("", "print('h =', h)\n", r"^h = \(-?0\.\d+, "),
 })
 
 # Runs a block as the REPL would: top-level `await` allowed, a last expression printed.

@@ -22,7 +22,9 @@ Vec3 = tuple[float, float, float]
 
 
 PARAMS = [Param("NAV_CONT_TOUT", 5.0, "s", "a target or peer not heard from this long is forgotten (flight clock)",
-                min=0.1)]
+                min=0.1),
+          Param("PEER_RATE", 10.0, "Hz", "own HEARTBEAT + GLOBAL_POSITION_INT sent on the peer link (--peer), "
+                "flight clock; 0 = listen only", min=0.0, max=100.0)]
 
 
 @dataclass(slots=True)
@@ -32,6 +34,7 @@ class Contact:
     p: Vec3 | None = None  # m, local thesis frame (north, west, up)
     v: Vec3 | None = None  # m/s
     t: float | None = None  # flight clock of the last position report
+    status: int | None = None  # MAV_STATE from its HEARTBEAT.system_status (5 critical, 6 emergency)
 
     def position_at(self, t: float) -> Vec3 | None:
         """The last position carried forward with its velocity to flight time t."""
@@ -48,12 +51,14 @@ class Contacts:
         self.known: dict[int, Contact] = {}
 
     def heard(self, t: float, sysid: int, kind: int | None = None, p: Vec3 | None = None,
-              v: Vec3 | None = None) -> Contact:
+              v: Vec3 | None = None, status: int | None = None) -> Contact:
         contact = self.known.get(sysid)
         if contact is None:
             contact = self.known[sysid] = Contact(sysid)
         if kind is not None:
             contact.kind = kind
+        if status is not None:
+            contact.status = status
         if p is not None:
             contact.p, contact.v, contact.t = p, v, t
         return contact

@@ -12,14 +12,16 @@ code runs both ways. With a bridge that offers run_frames (sitl) each frame is a
 inside the socket reader, without an asyncio task wake-up per frame (the lockstep fast path).
 The MAVLink server answers ground stations on its own asyncio task; it runs while the loop waits
 for the next frame (and the loop yields to it when frames are queued).  With `armband`, a UDP
-socket on the same loop feeds the armband's datagrams to the vehicle (companion/armband_link.py).
+socket on the same loop feeds the armband's datagrams to the vehicle (companion/armband_link.py);
+with `peer`, another tells the fleet our state at PEER_RATE Hz of flight clock and hands what the
+others say to the vehicle as contacts (companion/peer_link.py).
 
 Restart (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, on the ground): the server, the vehicle and the onboard
 pipeline are closed and built again from the start-up arguments, exactly as a new process would
 build them: parameters and mission restored from the state directory, a new tlog, sequence numbers
 from 0, no armed state, no home, a fresh estimator.  The bridge (the flight controller or the
 simulator) stays connected, as a flight controller's link survives a companion reboot, and so does
-the armband socket (it feeds the new vehicle).
+the armband and peer sockets (they feed the new vehicle).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import asyncio
 from pathlib import Path
 
 from companion.armband_link import ArmbandLink, open_armband_link
+from companion.peer_link import PeerLink, open_peer_link
 from companion.control.base import VehicleModel
 from companion.local_frame import ORIGIN_FIXED, place_text
 from companion.mavlink_server import MavlinkServer
@@ -41,15 +44,16 @@ async def run_onboard(model: VehicleModel, bridge, links: list[str], sysid: int 
                       state_dir: str | Path | None = None, controller: str = "state_feedback",
                       estimator: str = "auto", origin=None, use_truth: bool = False,
                       duration: float | None = None, on_tick=None, announce=None,
-                      params: dict | None = None, armband: str | None = None) -> dict:
+                      params: dict | None = None, armband: str | None = None, peer: str | None = None) -> dict:
     """Fly until the bridge closes, `duration` seconds of firmware time pass, or cancellation.
     origin: (lat deg, lon deg, alt m) fixes the local frame's origin (NAV_ORIGIN_SRC 1); None: auto.
     announce(text): the start-up line and what the sensors decided (estimator, origin), for a console.
     params: {NAME: value} set as a ground station's PARAM_SET would (kept in the state directory).
     armband: udpin:HOST:PORT where armband datagrams arrive (companion/armband_link.py); None: none.
+    peer: the fleet's peer link, udpout:HOST:PORT (a `quatstack peers` router) or udpin:HOST:PORT.
     Returns a small summary (ticks, last time, mode)."""
     process = OnboardProcess(model, bridge, links, sysid, state_dir, controller, estimator, origin, use_truth,
-                             announce=announce, armband=armband)
+                             announce=announce, armband=armband, peer=peer)
     for name, value in (params or {}).items():
         process.server.params.set(name, value)
     await process.start()
@@ -63,10 +67,13 @@ class OnboardProcess:
     def __init__(self, model: VehicleModel, bridge, links: list[str], sysid: int = 1,
                  state_dir: str | Path | None = None, controller: str = "state_feedback",
                  estimator: str = "auto", origin=None, use_truth: bool = False, modes=MODES, announce=None,
-                 armband: str | None = None):
+                 armband: str | None = None, peer: str | None = None):
         self.bridge, self.use_truth, self.announce = bridge, use_truth, announce
         self.armband_address = armband  # udpin:HOST:PORT of the armband datagrams, or None
         self.armband: ArmbandLink | None = None
+        self.peer_address = peer  # the peer link's connection string, or None
+        self.peer: PeerLink | None = None
+        self.sysid = sysid
         self._build_args = (model, links, sysid, state_dir, controller, estimator, origin, modes)
         self.tick: OnboardTick | None = None
         self.restarts = 0
@@ -93,12 +100,18 @@ class OnboardProcess:
     async def start(self) -> None:
         if self.armband_address is not None:  # first: a port in use fails before anything is started
             self.armband = await open_armband_link(self.armband_address, lambda: self.vehicle)
+        if self.peer_address is not None:
+            self.peer = await open_peer_link(self.peer_address, self, self.sysid)
         await self.server.start()  # the stored parameters are applied here
         if self.announce is not None:
             self.announce(self.startup_line())
             if self.armband is not None:
                 host, port = self.armband.address
                 self.announce(f"armband: listening on udp {host}:{port} (quatstack armband --to udp:{host}:{port})")
+            if self.peer is not None:
+                host, port = self.peer.address
+                self.announce(f"peers: {self.peer_address} from udp {host}:{port}, PEER_RATE "
+                              f"{self.vehicle.params['PEER_RATE']:g} Hz")
         await self.bridge.start()
         self.tick = self._new_tick()
 
@@ -136,11 +149,14 @@ class OnboardProcess:
         """The loop: one tick per frame until the bridge closes or `duration` s of firmware time pass;
         on_tick(frame, vehicle, onboard) after each answered frame. Closes the bridge and the server."""
         bridge = self.bridge
+        peer = self.peer
         t0 = None
 
         def finished(frame) -> bool:
             nonlocal t0
             t0 = frame.t if t0 is None else t0
+            if peer is not None:
+                peer.send_due(frame.t)
             if on_tick is not None:
                 on_tick(frame, self.vehicle, self.onboard)
             return duration is not None and frame.t - t0 >= duration
@@ -176,6 +192,8 @@ class OnboardProcess:
                     pass
             if self.armband is not None:
                 self.armband.close()
+            if peer is not None:
+                peer.close()
             await bridge.close()
             await self.server.close()
         return {"ticks": self.tick.ticks, "t": self.tick.t, "mode": self.vehicle.nav_mode,

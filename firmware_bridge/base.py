@@ -73,6 +73,7 @@ class ContactReport:
     lon: float | None = None
     alt: float | None = None
     v: Vec3 | None = None
+    status: int | None = None  # HEARTBEAT.system_status (MAV_STATE: 5 critical, 6 emergency)
 
 
 @dataclass(slots=True)

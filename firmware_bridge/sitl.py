@@ -420,7 +420,7 @@ class SitlBridge(Bridge):
 
     def _on_heartbeat(self, msg) -> None:
         self.simulator_heartbeat = msg
-        self._contacts.append(ContactReport(msg.get_srcSystem(), kind=msg.type))
+        self._contacts.append(ContactReport(msg.get_srcSystem(), kind=msg.type, status=msg.system_status))
 
     def _on_global_position_int(self, m) -> None:
         """Another system's position (a ground target, a peer): rides on the next frame."""

@@ -215,7 +215,8 @@ def cmd_up(args) -> int:
         launch = Launch(args.scenario, speed=args.speed, realtime=args.realtime, gcs_port=args.gcs_port,
                         api_base=args.api_port, sim_base=args.sim_port, state_root=args.state_dir,
                         truth_dir=args.truth_log, cpus=args.cpus, armband_base=args.armband_port,
-                        armband=not args.no_armband)
+                        armband=not args.no_armband, peers=False if args.no_peers else None,
+                        peer_port=args.peer_port)
     except LaunchError as exc:  # a bad --cpus list
         print(f"quatstack up: error: --cpus: {exc}", file=sys.stderr)
         return 2
@@ -235,7 +236,12 @@ def cmd_up(args) -> int:
             armband = launch.armband_ports[i]
             print(f"    armband in: udp 127.0.0.1:{armband}  (quatstack armband --synthetic session "
                   f"--to udp:127.0.0.1:{armband})")
-    print(f"  logs: {launch.state_root} (sitl.log, companion-sysN.log)")
+    if launch.peers:
+        table = launch.peer_settings
+        radio = ", ".join(f"{key} {table[key]:g}" for key in ("loss", "delay", "jitter") if table.get(key)) or "no loss"
+        print(f"  peer link: udp 127.0.0.1:{launch.peer_port}  (quatstack peers, {radio}; each companion "
+              f"--peer udpout:127.0.0.1:{launch.peer_port})")
+    print(f"  logs: {launch.state_root} (sitl.log, companion-sysN.log{', peers.log' if launch.peers else ''})")
     print("Ctrl-C (or SIGTERM) stops everything.", flush=True)
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
@@ -322,6 +328,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="companion i listens for armband datagrams on UDP 127.0.0.1 at this + i (default 14650; "
                          "`quatstack armband --to udp:127.0.0.1:14650` sends them)")
     up.add_argument("--no-armband", action="store_true", help="no armband socket on any companion")
+    up.add_argument("--peer-port", type=int, default=14600,
+                    help="a fleet's peer router listens on UDP 127.0.0.1 here (default 14600; started for more "
+                         "than one vehicle or a [peers] table; docs/FLEETS.md)")
+    up.add_argument("--no-peers", action="store_true", help="no peer router, no --peer, even for a fleet")
     up.add_argument("--state-dir", default=None, help="parameters, missions, tlogs and logs per vehicle")
     up.add_argument("--truth-log", default=None, metavar="DIR", help="write ground truth CSVs here on exit")
     up.add_argument("--cpus", default="none", metavar="LIST",
@@ -340,11 +350,12 @@ def build_parser() -> argparse.ArgumentParser:
                       help="mission file (.plan or QGC WPL 110)")
     demo.set_defaults(func=cmd_demo)
 
-    from missions import armband_cli, campaign_cli, companion_cli, fc_emulator, gcs_cli
+    from missions import armband_cli, campaign_cli, companion_cli, fc_emulator, gcs_cli, peers_cli
     from sitl import cli as sitl_cli
     sitl_cli.add_parser(sub)
     companion_cli.add_parser(sub)
     armband_cli.add_parser(sub)
+    peers_cli.add_parser(sub)
     gcs_cli.add_parser(sub)
     fc_emulator.add_parser(sub)
     campaign_cli.add_parser(sub)

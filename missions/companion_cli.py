@@ -30,7 +30,8 @@ examples:
 Connection strings use pymavlink's grammar: udpin:HOST:PORT, udpout:HOST:PORT, udpbcast:HOST:PORT,
 tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyAMA0:921600 (default baud 115200); --bridge sitl takes
 tcp:, udpin: or udpout:; --armband takes udpin: (`quatstack armband --to udp:127.0.0.1:14650`
-sends to it). Parameters and the stored mission persist in --state-dir;
+sends to it); --peer takes udpout: (a `quatstack peers` router, e.g. --peer udpout:127.0.0.1:14600)
+or udpin: (docs/FLEETS.md "Peer link"). Parameters and the stored mission persist in --state-dir;
 every flight writes a .tlog there. The MAVLink interface: docs/mavlink.md.
 """
 
@@ -69,6 +70,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--armband", default=None, metavar="udpin:HOST:PORT",
                    help="listen for armband samples here, one JSON record per UDP datagram (docs/GESTURES.md; "
                         "`quatstack armband` sends them); default: no armband")
+    p.add_argument("--peer", default=None, metavar="CONNECTION",
+                   help="the fleet's peer link: our HEARTBEAT + GLOBAL_POSITION_INT go out at PEER_RATE Hz and "
+                        "the other drones' come in as contacts; udpout:HOST:PORT (`quatstack peers`) or "
+                        "udpin:HOST:PORT (docs/FLEETS.md); default: none")
     p.add_argument("--duration", type=positive_float, default=None, metavar="S",
                    help="stop after S seconds of firmware time")
     p.set_defaults(func=run)
@@ -77,6 +82,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     from companion.armband_link import ArmbandLinkError, armband_address
+    from companion.peer_link import PeerLinkError, peer_address
     from companion.control import CONTROLLER_NAMES
     from firmware_bridge import BridgeError, make_bridge
     from missions.runner import vehicle_model
@@ -88,7 +94,9 @@ def run(args) -> int:
             check_origin(args.origin)
         if args.armband is not None:
             armband_address(args.armband)
-    except (argparse.ArgumentTypeError, ArmbandLinkError) as exc:
+        if args.peer is not None:
+            peer_address(args.peer)
+    except (argparse.ArgumentTypeError, ArmbandLinkError, PeerLinkError) as exc:
         print(f"quatstack companion: error: {exc}", file=sys.stderr)
         return 2
     if args.controller not in CONTROLLER_NAMES:
@@ -126,8 +134,9 @@ def run(args) -> int:
             vehicle_model(airframe), bridge, links, sysid=args.sysid, state_dir=state_dir,
             controller=args.controller, estimator=args.estimator, origin=origin, use_truth=args.truth,
             duration=args.duration, params=dict(args.param), armband=args.armband,
+            peer=args.peer,
             announce=lambda text: print(f"companion sys{args.sysid}: {text}", flush=True))))
-    except (BridgeError, LinkError, ArmbandLinkError) as exc:
+    except (BridgeError, LinkError, ArmbandLinkError, PeerLinkError) as exc:
         print(f"quatstack companion: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -9,6 +9,10 @@ the simulator serves vehicle i on TCP 4560 + i. A base of 0 / None picks free po
 (tests, demo). Companion i listens for armband datagrams on UDP 127.0.0.1:armband_base + i, free
 ports by default (`quatstack up` asks for 14650; `armband=False`: no armband socket), so that
 launches side by side never meet on a fixed armband port.
+Fleets (more than one vehicle, or a `[peers]` table): a `quatstack peers` router on UDP
+127.0.0.1:peer_port (free by default; `quatstack up` asks for 14600) with the table's loss, delay
+and jitter (seeded by the scenario's seed), and every companion gets `--peer udpout:` to it and
+the table's rate as PEER_RATE (`peers=False`: no router; True: one even for a single vehicle).
 Children are started with this Python; stopping (or a crash of any child) stops them all.
 
 Logs: each child writes to its own file in the state directory (sitl.log, companion-sysN.log),
@@ -106,7 +110,8 @@ class Launch:
                  gcs_port: int | None = 14550, api_base: int | None = 14540, sim_base: int = 4560,
                  state_root: str | Path | None = None, truth_dir: str | Path | None = None,
                  extra_links: list[str] = (), quiet: bool = True, duration: float | None = None,
-                 cpus=None, sim_cpus=None, armband_base: int | None = None, armband: bool = True):
+                 cpus=None, sim_cpus=None, armband_base: int | None = None, armband: bool = True,
+                 peers: bool | None = None, peer_port: int | None = None):
         self.path = resolve_scenario_path(scenario)
         self.scenario = load_scenario(self.path)  # fail early, with the loader's one-line errors
         self.speed, self.realtime = speed, realtime
@@ -118,6 +123,10 @@ class Launch:
         self.armband_ports = ([(armband_base + i) if armband_base else free_udp_port() for i in range(n)]
                               if armband else [])  # UDP, companion i listens for armband datagrams
         self.sim_base = sim_base
+        table = getattr(self.scenario, "peers", None)  # the scenario's [peers]: rate, loss, delay, jitter
+        self.peer_settings = dict(table) if isinstance(table, dict) else dict(vars(table)) if table else {}
+        self.peers = (n > 1 or bool(table)) if peers is None else bool(peers)
+        self.peer_port = (peer_port if peer_port else free_udp_port()) if self.peers else None
         self.state_root = Path(state_root) if state_root else Path.home() / ".local" / "state" / "quatstack"
         self.truth_dir = Path(truth_dir) if truth_dir else None
         self.extra_links = list(extra_links)
@@ -163,25 +172,22 @@ class Launch:
         if self.duration:
             sim_args += ["--duration", str(self.duration)]
         sim_log = self.state_root / "sitl.log"
-        sim = self._spawn("the simulator", sim_args, sim_log, cpus=self.sim_cpus)
         deadline = time.monotonic() + timeout
-        with sim_log.open(errors="replace") as reader:  # the simulator's own log, read as it grows
-            pending = ""
-            while True:
-                pending += reader.readline()
-                if not pending.endswith("\n"):
-                    if sim.poll() is not None:
-                        raise LaunchError(f"the simulator exited with {_status(sim.returncode)} before it was "
-                                          f"ready (log {sim_log}: {_last_line(sim_log)})")
-                    if time.monotonic() > deadline:
-                        raise LaunchError(f"the simulator did not report ready within {timeout:g} s (log {sim_log})")
-                    time.sleep(0.02)
-                    continue
-                line, pending = pending.strip(), ""
-                if line.startswith("vehicle "):
-                    self.sim_addresses.append(line.split()[-1])
-                if line == "ready":
-                    break
+        sim = self._spawn("the simulator", sim_args, sim_log, cpus=self.sim_cpus)
+        for line in _lines_until_ready(sim, "the simulator", sim_log, deadline, timeout):
+            if line.startswith("vehicle "):
+                self.sim_addresses.append(line.split()[-1])
+        if self.peers:
+            settings = self.peer_settings
+            peer_args = ["peers", "--port", str(self.peer_port), "--seed", str(getattr(self.scenario, "seed", 0))]
+            for key in ("loss", "delay", "jitter"):
+                if settings.get(key):
+                    peer_args += [f"--{key}", repr(float(settings[key]))]
+            if self.realtime:
+                peer_args += ["--clock", "wall"]
+            router = self._spawn("the peer router", peer_args, self.state_root / "peers.log", cpus=self.sim_cpus)
+            for _ in _lines_until_ready(router, "the peer router", self.state_root / "peers.log", deadline, timeout):
+                pass
         for i, spec in enumerate(self.scenario.vehicles):
             sysid = i + 1
             links = [f"udpout:127.0.0.1:{self.gcs_port}", f"udpout:127.0.0.1:{self.api_ports[i]}",
@@ -190,7 +196,12 @@ class Launch:
                     "--fc", self.sim_addresses[i], "--sysid", str(sysid), "--controller", spec.controller,
                     "--estimator", spec.estimator, "--origin", *map(str, self.scenario.origin),
                     "--state-dir", str(self.state_root / f"sys{sysid}")]
-            for name, value in (spec.params or {}).items():
+            params = dict(spec.params or {})
+            if self.peers:
+                args += ["--peer", f"udpout:127.0.0.1:{self.peer_port}"]
+                if self.peer_settings.get("rate") is not None:
+                    params.setdefault("PEER_RATE", float(self.peer_settings["rate"]))
+            for name, value in params.items():
                 args += ["--param", f"{name}={value!r}"]  # the scenario's [vehicles.params]
             if self.armband_ports:
                 args += ["--armband", f"udpin:127.0.0.1:{self.armband_ports[i]}"]
@@ -211,7 +222,7 @@ class Launch:
                 for p, name, log in zip(self.procs, self.names, self.logs) if p.poll() is not None]
 
     def stop(self, timeout: float = 10.0) -> None:
-        for p in reversed(self.procs):  # companions first, then the simulator (writes its logs)
+        for p in reversed(self.procs):  # companions first, the router, then the simulator (writes its logs)
             if p.poll() is None:
                 try:
                     os.killpg(p.pid, signal.SIGTERM)
@@ -236,6 +247,27 @@ class Launch:
 
     def __exit__(self, *exc):
         self.stop()
+
+
+def _lines_until_ready(proc: subprocess.Popen, name: str, log: Path, deadline: float, timeout: float):
+    """The lines a child writes to its log (read as it grows) until it writes `ready`; LaunchError
+    when it exits first or the deadline passes."""
+    with log.open(errors="replace") as reader:
+        pending = ""
+        while True:
+            pending += reader.readline()
+            if not pending.endswith("\n"):
+                if proc.poll() is not None:
+                    raise LaunchError(f"{name} exited with {_status(proc.returncode)} before it was "
+                                      f"ready (log {log}: {_last_line(log)})")
+                if time.monotonic() > deadline:
+                    raise LaunchError(f"{name} did not report ready within {timeout:g} s (log {log})")
+                time.sleep(0.02)
+                continue
+            line, pending = pending.strip(), ""
+            if line == "ready":
+                return
+            yield line
 
 
 def _status(returncode: int) -> str:

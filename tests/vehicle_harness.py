@@ -46,9 +46,10 @@ class Harness:
     def __init__(self, state_dir: str | Path, links: list[str] | None = None, controller: str = "state_feedback",
                  airframe: str = "thesis_quad", params: dict | None = None, speed: float | None = None,
                  sysid: int = 1, mocap_rate: float | None = 100.0, gps: bool = True, start_position=(0.0, 0.0, 0.0),
-                 modes=MODES, fixed_origin: bool = True, armband: str | None = None):
+                 modes=MODES, fixed_origin: bool = True, armband: str | None = None, peer: str | None = None):
         self.state_dir = Path(state_dir)
         self.armband = armband  # udpin:HOST:PORT of the process's armband socket (None: none)
+        self.peer = peer  # the process's peer link (companion/peer_link.py), None: none
         self.links = links or ["udpin:127.0.0.1:0"]
         self.controller, self.airframe, self.params = controller, airframe, dict(params or {})
         self.speed, self.sysid, self.mocap_rate, self.gps = speed, sysid, mocap_rate, gps
@@ -144,7 +145,7 @@ class Harness:
                                       state_dir=self.state_dir, controller=vs.controller,
                                       estimator=vs.estimator if self.mocap_rate is not None else "auto",
                                       origin=ORIGIN if self.fixed_origin else None, modes=self.modes,
-                                      armband=self.armband)
+                                      armband=self.armband, peer=self.peer)
 
     async def _main(self) -> None:
         self.loop = asyncio.get_running_loop()

@@ -1,0 +1,163 @@
+"""The companion's peer link: the other drones of a fleet, over one UDP MAVLink socket.
+
+    link = await open_peer_link("udpout:127.0.0.1:14600", process, sysid=2)
+    link.send_due(t)        # every frame: our HEARTBEAT + GLOBAL_POSITION_INT when PEER_RATE says so
+    link.address            # (host, port) bound
+    link.sent, link.received, link.heard, link.bad    # counters
+    link.close()
+
+What goes out: at `PEER_RATE` Hz of flight clock (the frame time, so a lockstep fleet running at
+20x real time still tells its peers 10 times per simulated second), one datagram holding the
+vehicle's own HEARTBEAT (its system_status: a drone declared faulty says so here) and its
+GLOBAL_POSITION_INT, as the MAVLink server builds them for the ground stations, from system
+`sysid`, component 1.  Nothing is sent before the vehicle has an estimate and a placed origin
+(the server builds no GLOBAL_POSITION_INT then); the HEARTBEAT goes anyway.
+
+What comes in: every other system's HEARTBEAT and GLOBAL_POSITION_INT becomes a ContactReport
+handed to the vehicle (`vehicle.hear`), exactly the path the bridge's contacts take, stamped with
+the flight clock of the vehicle's last frame.  Our own system id (an echo) and every other message
+are ignored; a datagram with bad bytes is counted in `bad`.  Never raising.
+
+Transports (pymavlink grammar): `udpout:HOST:PORT` sends to a router (`quatstack peers`) and hears
+what it forwards on the same socket; `udpin:HOST:PORT` listens and sends to every address that has
+spoken to it (two companions can pair without a router).  The process (OnboardProcess) is asked for
+its vehicle, server and tick at each use, so a companion restart's new vehicle is the one fed.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+
+from firmware_bridge.base import ContactReport
+from vocabulary import mavlink_codec as codec
+from vocabulary.connections import ConnectionStringError, parse_connection
+
+PEER_COMPID = 1  # MAV_COMP_ID_AUTOPILOT1: the vehicle itself speaks
+_HEARD = {codec.HEARTBEAT.id: codec.HEARTBEAT.crc_extra,
+          codec.GLOBAL_POSITION_INT.id: codec.GLOBAL_POSITION_INT.crc_extra}
+
+
+class PeerLinkError(ValueError):
+    """A bad --peer address, or one that cannot be opened; one line."""
+
+
+def peer_address(text: str):
+    """The parsed --peer connection (udpout: or udpin:); PeerLinkError otherwise."""
+    try:
+        return parse_connection(text, supported=("udpout", "udpin"),
+                                instead="udpout:HOST:PORT (a router) or udpin:HOST:PORT (listen)")
+    except ConnectionStringError as exc:
+        raise PeerLinkError(f"--peer {exc}") from None
+
+
+def reports_of(data: bytes, own_sysid: int) -> tuple[list[ContactReport], int]:
+    """The ContactReports of one datagram (other systems' HEARTBEAT / GLOBAL_POSITION_INT) and the
+    number of bytes that were not good frames."""
+    parser = codec.FrameParser((), _HEARD)
+    reports = []
+    for frame in parser.feed(data):
+        if frame.sysid == own_sysid:
+            continue
+        if frame.msgid == codec.HEARTBEAT.id:
+            m = codec.HEARTBEAT.decode(frame.payload)
+            reports.append(ContactReport(frame.sysid, kind=m.type, status=m.system_status))
+        else:
+            m = codec.GLOBAL_POSITION_INT.decode(frame.payload)
+            reports.append(ContactReport(frame.sysid, lat=m.lat * 1e-7, lon=m.lon * 1e-7, alt=m.alt * 1e-3,
+                                         v=(m.vx * 0.01, -m.vy * 0.01, -m.vz * 0.01)))  # NED -> thesis
+    return reports, parser.bytes_skipped + len(parser.pending)
+
+
+class PeerLink(asyncio.DatagramProtocol):
+    def __init__(self, process, sysid: int, remote: tuple[str, int] | None):
+        self.process, self.sysid = process, int(sysid)
+        self.remote = remote  # udpout: where every datagram goes; None (udpin): to whoever spoke
+        self.listeners: set = set()
+        self.packer = codec.Packer(self.sysid, PEER_COMPID)
+        self.transport = None
+        self.sent = self.received = self.heard = self.bad = 0
+        self._next = 0.0  # flight time of the next send
+
+    # ---------------------------------------------------------------- out
+    def send_due(self, t: float) -> None:
+        """Called with every frame's time: send our state when PEER_RATE says it is due."""
+        if t < self._next:
+            return
+        rate = self.process.vehicle.params.values["PEER_RATE"]
+        if rate <= 0.0:
+            self._next = t + 1.0  # listen only; look at the rate again in a second
+            return
+        period = 1.0 / rate
+        self._next = self._next + period if self._next + period > t else t + period
+        self.send_now()
+
+    def send_now(self) -> None:
+        server = self.process.server
+        parts = []
+        for mid in (codec.HEARTBEAT, codec.GLOBAL_POSITION_INT):
+            msg = server.build(mid.id)
+            if msg is not None:
+                parts.append(self.packer.pack(mid, *(getattr(msg, name) for name in msg.fieldnames)))
+        if not parts or self.transport is None or self.transport.is_closing():
+            return
+        data = b"".join(parts)
+        targets = (self.remote,) if self.remote is not None else tuple(self.listeners)
+        for addr in targets:
+            self.transport.sendto(data, addr)
+            self.sent += 1
+
+    # ---------------------------------------------------------------- in
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        self.received += 1
+        if self.remote is None:
+            self.listeners.add(addr)
+        reports, bad = reports_of(data, self.sysid)
+        if bad:
+            self.bad += 1
+        if not reports:
+            return
+        process = self.process
+        tick = process.tick
+        t = tick.t if tick is not None else 0.0
+        vehicle = process.vehicle
+        for report in reports:
+            vehicle.hear(t, report)
+        self.heard += len(reports)
+
+    def error_received(self, exc) -> None:  # ICMP "port unreachable": the router is not up yet
+        pass
+
+    # ---------------------------------------------------------------- the socket
+    @property
+    def address(self) -> tuple[str, int]:
+        return self.transport.get_extra_info("sockname")[:2]
+
+    def close(self) -> None:
+        if self.transport is not None:
+            self.transport.close()
+
+
+async def open_peer_link(address: str, process, sysid: int) -> PeerLink:
+    """Open the peer link `address` (udpout:HOST:PORT or udpin:HOST:PORT) for `process` (anything
+    with .vehicle, .server and .tick, looked up at each use) speaking as system `sysid`."""
+    conn = peer_address(address)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        if conn.kind == "udpin":
+            sock.bind((conn.host, conn.port))
+            remote = None
+        else:
+            sock.bind(("0.0.0.0" if conn.host not in ("127.0.0.1", "localhost") else "127.0.0.1", 0))
+            remote = (socket.gethostbyname(conn.host), conn.port)
+    except OSError as exc:
+        sock.close()
+        reason = exc.strerror if exc.strerror else exc
+        raise PeerLinkError(f"--peer {address}: cannot open: {reason}") from None
+    sock.setblocking(False)
+    _, link = await asyncio.get_running_loop().create_datagram_endpoint(
+        lambda: PeerLink(process, sysid, remote), sock=sock)
+    return link

@@ -22,8 +22,8 @@ one for a scenario with more than one vehicle."""
 
 EPILOG = """\
 examples:
-  quatstack peers --port 14600                                  # a perfect radio
-  quatstack peers --port 14600 --loss 0.2 --delay 0.1 --jitter 0.02 --seed 7
+  quatstack peers                                        # a perfect radio on UDP 127.0.0.1:14600
+  quatstack peers --loss 0.2 --delay 0.1 --jitter 0.02 --seed 7
 
 --loss is the fraction of copies lost (each receiver's copy drawn on its own); a copy that
 arrives is held --delay + U(0, --jitter) seconds. --clock flight (default) counts those seconds

@@ -4,9 +4,9 @@ The examples are collected from the parsers themselves (the `examples:` block of
 so a new example without a run here fails `test_every_help_example_is_run`.  They run as real
 processes in a scratch directory that holds the files they name (mission.plan, my.toml,
 my_fleet.toml, and missions/ for the paths into the repository), with HOME there too (state
-directories), and with the well-known ports (4560, 14540, 14550, 14580, 14650) moved to free ones,
+directories), and with the well-known ports (4560, 14540, 14550, 14580, 14600, 14650) moved to free ones,
 explicit or implied by a default, so that tests running beside each other do not meet.
-A command that serves until stopped (sitl, companion, fc-emulator, up) is started, waited for
+A command that serves until stopped (sitl, companion, fc-emulator, up, peers) is started, waited for
 until it says it is ready, and stopped at the end with Ctrl-C (SIGINT), as a user stops it.
 """
 
@@ -31,8 +31,9 @@ from missions.launcher import Launch
 from missions.mission_files import read_mission
 
 ROOT = Path(__file__).resolve().parents[1]
-WELL_KNOWN_PORTS = (4560, 14540, 14550, 14580, 14650)
-READY = {"sitl": "ready", "companion": "companion sys", "fc-emulator": "ready", "up": "stops everything"}
+WELL_KNOWN_PORTS = (4560, 14540, 14550, 14580, 14600, 14650)
+READY = {"sitl": "ready", "companion": "companion sys", "fc-emulator": "ready", "up": "stops everything",
+         "peers": "ready"}
 SERVES = set(READY)  # commands that run until stopped
 
 
@@ -75,7 +76,7 @@ class Shell:
     def __init__(self, scratch: Path):
         self.dir = scratch
         self.ports = {4560: free_port(socket.SOCK_STREAM), 14540: free_port(), 14550: free_port(), 14580: free_port(),
-                      14650: free_port()}
+                      14600: free_port(), 14650: free_port()}
         self.env = {**os.environ, "HOME": str(scratch), "PYTHONUNBUFFERED": "1"}
         self.servers: list[tuple[str, subprocess.Popen, Path]] = []
         self.words: dict[str, str] = {}  # placeholders in examples (PORT) -> what a server printed
@@ -93,7 +94,8 @@ class Shell:
             "companion": [("--fc", f"tcp:127.0.0.1:{p[4560]}"), ("--gcs", f"udpout:127.0.0.1:{p[14550]}")],
             "fc-emulator": [("--sim", f"tcp:127.0.0.1:{p[4560]}")],
             "up": [("--gcs-port", str(p[14550])), ("--api-port", str(p[14540])), ("--sim-port", str(p[4560])),
-                   ("--armband-port", str(p[14650]))],
+                   ("--armband-port", str(p[14650])), ("--peer-port", str(p[14600]))],
+            "peers": [("--port", str(p[14600]))],
             "gcs": [("--connect", f"udpin:127.0.0.1:{p[14550]}")],
         }.get(sub, [])
         extra = [item for option, value in implied if option not in words for item in (option, value)]
@@ -177,7 +179,8 @@ EXAMPLES = help_examples()
 
 def test_every_help_example_is_run():
     assert set(EXAMPLES) == {"quatstack run", "quatstack up", "quatstack sitl", "quatstack companion",
-                             "quatstack gcs", "quatstack fc-emulator", "quatstack campaign", "quatstack armband"}
+                             "quatstack gcs", "quatstack fc-emulator", "quatstack campaign", "quatstack armband",
+                             "quatstack peers"}
     for examples in EXAMPLES.values():  # and each parses, so a renamed option is caught here too
         for line in examples:
             for command in line.split(" && "):
@@ -206,6 +209,28 @@ def test_campaign_examples(shell, line):
 def test_serving_examples_start_and_stop_cleanly(shell, line):
     shell.run(line)
     assert len(shell.servers) == 1
+
+
+@pytest.mark.parametrize("line", EXAMPLES["quatstack peers"])
+def test_peers_examples_forward_between_members(shell, line):
+    from vocabulary import mavlink_codec as codec
+    shell.run(line)
+    a, b = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
+    packer = codec.Packer(2, 1)
+    with a, b:
+        for s in (a, b):
+            s.connect(("127.0.0.1", shell.ports[14600]))
+            s.settimeout(0.2)
+        got = None
+        for k in range(200):  # until both are members and a copy survives the example's loss and delay
+            a.send(b"join")
+            b.send(packer.pack(codec.GLOBAL_POSITION_INT, 50 * k, 0, 0, 0, 0, 0, 0, 0, 0))  # 0.05 s of flight each
+            try:
+                got = a.recv(64)
+                break
+            except socket.timeout:
+                continue
+    assert got is not None and got[0] == codec.MAGIC_V2 and got[5] == 2  # b's report, from system 2
 
 
 @pytest.mark.parametrize("line", EXAMPLES["quatstack armband"])

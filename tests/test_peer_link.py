@@ -201,3 +201,50 @@ def test_bad_peer_addresses_are_one_line_errors():
                              env=ENV, capture_output=True, text=True, timeout=60)
         assert out.returncode == 2 and "--peer" in out.stderr and expect in out.stderr
         assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
+
+
+FLEET = """name = "pair"
+[[vehicles]]
+position = [0.0, 0.0, 0.0]
+[[vehicles]]
+position = [3.0, -2.0, 0.0]
+"""
+
+
+def test_up_of_a_fleet_starts_the_router_and_wires_every_companion(tmp_path):
+    """`quatstack up`'s Launch of a two-vehicle scenario: a router, and both companions on it,
+    each telling its place from its own system id (a member that joins hears them)."""
+    from missions.launcher import Launch
+    from vocabulary.geodesy import geodetic_to_local
+    path = tmp_path / "pair.toml"
+    path.write_text(FLEET)
+    launch = Launch(path, gcs_port=None, api_base=None, sim_base=0, state_root=tmp_path / "state", armband=False)
+    assert launch.peers and launch.peer_port
+    with launch:
+        assert "the peer router" in launch.names
+        listener = member(launch.peer_port)
+        places = {}
+        deadline = time.monotonic() + 60
+        while len(places) < 2:
+            assert time.monotonic() < deadline, f"heard only {sorted(places)}"
+            listener.send(b"join")  # until the router knows us (it may start after our first send)
+            listener.settimeout(1.0)
+            try:
+                data = listener.recv(2048)
+            except socket.timeout:
+                continue
+            for frame in codec.FrameParser(()).feed(data):
+                if frame.msgid == codec.GLOBAL_POSITION_INT.id:
+                    m = codec.GLOBAL_POSITION_INT.decode(frame.payload)
+                    places[frame.sysid] = geodetic_to_local(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3,
+                                                            launch.scenario.origin)
+        assert launch.alive()
+    assert places[1][:2] == pytest.approx((0.0, 0.0), abs=0.05)
+    assert places[2][:2] == pytest.approx((3.0, -2.0), abs=0.05)
+    assert Launch(path, gcs_port=None, api_base=None, peers=False).peer_port is None
+
+
+def test_a_single_vehicle_gets_no_router():
+    from missions.launcher import Launch
+    launch = Launch("hover", gcs_port=None, api_base=None)
+    assert not launch.peers and launch.peer_port is None

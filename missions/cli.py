@@ -216,7 +216,7 @@ def cmd_up(args) -> int:
                         api_base=args.api_port, sim_base=args.sim_port, state_root=args.state_dir,
                         truth_dir=args.truth_log, cpus=args.cpus, armband_base=args.armband_port,
                         armband=not args.no_armband, peers=False if args.no_peers else None,
-                        peer_port=args.peer_port)
+                        peer_port=args.peer_port, targets_port=args.targets_port)
     except LaunchError as exc:  # a bad --cpus list
         print(f"quatstack up: error: --cpus: {exc}", file=sys.stderr)
         return 2
@@ -241,6 +241,9 @@ def cmd_up(args) -> int:
         radio = ", ".join(f"{key} {table[key]:g}" for key in ("loss", "delay", "jitter") if table.get(key)) or "no loss"
         print(f"  peer link: udp 127.0.0.1:{launch.peer_port}  (quatstack peers, {radio}; each companion "
               f"--peer udpout:127.0.0.1:{launch.peer_port})")
+    if launch.targets_port:
+        print(f"  ground targets: udp 127.0.0.1:{launch.targets_port}  (systems 200.., MANUAL_CONTROL to one drives it; "
+              f"MAVProxy --master=udpout:127.0.0.1:{launch.targets_port})")
     print(f"  logs: {launch.state_root} (sitl.log, companion-sysN.log{', peers.log' if launch.peers else ''})")
     print("Ctrl-C (or SIGTERM) stops everything.", flush=True)
     stop = []
@@ -331,6 +334,9 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--peer-port", type=int, default=14600,
                     help="a fleet's peer router listens on UDP 127.0.0.1 here (default 14600; started for more "
                          "than one vehicle or a [peers] table; docs/FLEETS.md)")
+    up.add_argument("--targets-port", type=int, default=14590,
+                    help="a scenario's ground targets speak MAVLink on UDP 127.0.0.1 here; a joystick's MANUAL_CONTROL "
+                         "to one drives it (default 14590)")
     up.add_argument("--no-peers", action="store_true", help="no peer router, no --peer, even for a fleet")
     up.add_argument("--state-dir", default=None, help="parameters, missions, tlogs and logs per vehicle")
     up.add_argument("--truth-log", default=None, metavar="DIR", help="write ground truth CSVs here on exit")

@@ -13,6 +13,9 @@ Fleets (more than one vehicle, or a `[peers]` table): a `quatstack peers` router
 127.0.0.1:peer_port (free by default; `quatstack up` asks for 14600) with the table's loss, delay
 and jitter (seeded by the scenario's seed), and every companion gets `--peer udpout:` to it and
 the table's rate as PEER_RATE (`peers=False`: no router; True: one even for a single vehicle).
+Ground targets: a scenario with `[[targets]]` gets them as MAVLink systems for ground stations on
+UDP 127.0.0.1:targets_port (free by default; `quatstack up` asks for 14590), where a joystick's
+MANUAL_CONTROL to a target's system id drives it (`quatstack sitl --targets-link`).
 Children are started with this Python; stopping (or a crash of any child) stops them all.
 
 Logs: each child writes to its own file in the state directory (sitl.log, companion-sysN.log),
@@ -111,7 +114,7 @@ class Launch:
                  state_root: str | Path | None = None, truth_dir: str | Path | None = None,
                  extra_links: list[str] = (), quiet: bool = True, duration: float | None = None,
                  cpus=None, sim_cpus=None, armband_base: int | None = None, armband: bool = True,
-                 peers: bool | None = None, peer_port: int | None = None):
+                 peers: bool | None = None, peer_port: int | None = None, targets_port: int | None = None):
         self.path = resolve_scenario_path(scenario)
         self.scenario = load_scenario(self.path)  # fail early, with the loader's one-line errors
         self.speed, self.realtime = speed, realtime
@@ -127,6 +130,7 @@ class Launch:
         self.peer_settings = dict(table) if isinstance(table, dict) else dict(vars(table)) if table else {}
         self.peers = (n > 1 or bool(table)) if peers is None else bool(peers)
         self.peer_port = (peer_port if peer_port else free_udp_port()) if self.peers else None
+        self.targets_port = (targets_port if targets_port else free_udp_port()) if self.scenario.targets else None
         self.state_root = Path(state_root) if state_root else Path.home() / ".local" / "state" / "quatstack"
         self.truth_dir = Path(truth_dir) if truth_dir else None
         self.extra_links = list(extra_links)
@@ -171,6 +175,8 @@ class Launch:
             sim_args += ["--truth-log", str(self.truth_dir)]
         if self.duration:
             sim_args += ["--duration", str(self.duration)]
+        if self.targets_port:
+            sim_args += ["--targets-link", f"udpin:127.0.0.1:{self.targets_port}"]
         sim_log = self.state_root / "sitl.log"
         deadline = time.monotonic() + timeout
         sim = self._spawn("the simulator", sim_args, sim_log, cpus=self.sim_cpus)

@@ -55,6 +55,7 @@ examples:
   quatstack sitl my_fleet.toml --base-port 0 --duration 60   # ephemeral ports, printed
   quatstack sitl hover --duration 60 --stats          # + latency p50/p99 per vehicle at exit
   quatstack sitl toss                                 # a hand throws it 1 s after the stack arms
+  quatstack sitl my_fleet.toml --base-port 0 --targets-link udpin:127.0.0.1:0   # GCS joysticks drive the targets
 """
 
 
@@ -105,6 +106,10 @@ def configure_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser
                              "sim s per wall s and per vehicle the latency p50/p90/p99/max in microseconds")
     parser.add_argument("--stats-json", metavar="FILE",
                         help="record the same statistics and write them to FILE as JSON at exit")
+    parser.add_argument("--targets-link", metavar="CONNECTION",
+                        help="the ground targets as MAVLink systems for a ground station: their HEARTBEAT and "
+                             "GLOBAL_POSITION_INT go here, and MANUAL_CONTROL to a target's system id drives it "
+                             "(udpin:HOST:PORT, port 0: any free one, or udpout:HOST:PORT; docs/sitl.md)")
     parser.add_argument("--quiet", action="store_true", help="log warnings only")
     parser.set_defaults(func=run)
     return parser
@@ -137,7 +142,7 @@ def run(args) -> int:
         server = HilServer(world, base_port=args.base_port, host=args.host, speed=args.speed,
                            realtime=args.realtime, sensor_rate=args.sensor_rate, origin=scenario.origin,
                            wait_for=args.wait, record_truth=bool(args.truth_log),
-                           stats=bool(args.stats or args.stats_json))
+                           stats=bool(args.stats or args.stats_json), targets_link=args.targets_link)
     except (ConfigError, ValueError, OSError) as exc:
         return _error(str(exc))
     try:
@@ -155,6 +160,9 @@ async def _serve(server, args) -> int:
     ports = await server.start()
     for i, (vehicle, port) in enumerate(zip(server.world.vehicles, ports)):
         print(f"vehicle {i} {vehicle.name} tcp:{server.host}:{port}")
+    if server.targets_address is not None:
+        host, port = server.targets_address
+        print(f"targets {len(server.world.targets)} udp:{host}:{port}")
     print("ready", flush=True)
     started = time.perf_counter()
     code = 0

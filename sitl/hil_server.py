@@ -48,6 +48,13 @@ and holds the last commands.  Paced ticks (speed, realtime, free-running stacks)
 some tens of µs of their wall-clock time: a Linux timerfd wakes the event loop (asyncio's own
 timers are rounded up to whole ms).
 
+Ground targets as MAVLink systems for a ground station (`targets_link`, a pymavlink connection
+string, udpin:HOST:PORT or udpout:HOST:PORT): the targets' HEARTBEAT and GLOBAL_POSITION_INT go
+there too (udpin: to every address that has sent), and a MANUAL_CONTROL whose `target` is a
+target's system id drives it (GroundTarget.drive: full stick = its `joystick_speed`, x north, y
+east); a stick not repeated for STICK_HOLD s of wall time is let go.  MANUAL_CONTROL arriving on a
+stack's link is obeyed the same way.
+
 The clock starts once every vehicle's stack has sent a HEARTBEAT (`wait_for="all"`), or the
 first one (`wait_for="any"`; vehicles without a stack sit with motors off).  On a disconnect the
 vehicle's motors stop; in lockstep the clock pauses while no stack is connected.  Commands (COMMAND_LONG / COMMAND_INT) are answered with COMMAND_ACK.
@@ -86,6 +93,7 @@ from sitl.sensors import Barometer, local_to_geodetic
 from sitl.targets import TARGET_SYSID, TargetBroadcast
 from sitl.world import World
 from vocabulary import mavlink_codec as codec
+from vocabulary.connections import ConnectionStringError, parse_connection
 from vocabulary.mavlink_codec import FrameParser, Packer
 
 log = logging.getLogger("quatstack.sitl")
@@ -125,6 +133,9 @@ PACE_SPIN = 0.00005  # s: the wake is set this early and the rest spun (busy-wai
 PACE_TIMER_SLACK_NS = 1000  # Linux timer slack while pacing (default 50 µs: how late timers may fire)
 PACE_LEAD = 0.0015  # without timerfd: s before the due time at which asyncio's sleep hands over to
                     # a blocking time.sleep
+
+STICK_HOLD = 0.5  # s of wall time: a joystick that stops sending lets its target go (GCSs send at 10-50 Hz)
+MANUAL_CONTROL = codec.MANUAL_CONTROL
 
 NAN = float("nan")
 _ACTUATORS = codec.HIL_ACTUATOR_CONTROLS.record  # decoded by the links' parsers
@@ -318,6 +329,42 @@ class _Link(asyncio.Protocol):
         transport.write(data)
 
 
+class _TargetsLink(asyncio.DatagramProtocol):
+    """The ground targets' own UDP link to ground stations (HilServer `targets_link`)."""
+
+    def __init__(self, server: "HilServer", remote):
+        self.server, self.remote = server, remote  # remote: udpout's address; None: whoever sent
+        self.listeners: set = set()
+        self.transport = None
+        self.packers = [Packer(server.target_sysid_base + j, MAV_COMP_ID_AUTOPILOT1)
+                        for j in range(len(server.world.targets))]
+        self._crc = {codec.HEARTBEAT.id: codec.HEARTBEAT.crc_extra, MANUAL_CONTROL.id: MANUAL_CONTROL.crc_extra}
+
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        if self.remote is None:
+            self.listeners.add(addr)
+        for frame in FrameParser((), self._crc).feed(data):
+            if frame.msgid == MANUAL_CONTROL.id:
+                m = MANUAL_CONTROL.decode(frame.payload)
+                self.server.manual_control(m.target, m.x, m.y)
+
+    def error_received(self, exc) -> None:  # a ground station went away
+        pass
+
+    def send(self, target_parts) -> None:
+        addresses = (self.remote,) if self.remote is not None else tuple(self.listeners)
+        if not addresses or self.transport is None or self.transport.is_closing():
+            return
+        data = b"".join(self.packers[j].pack(message, *fields)
+                        for j, messages in target_parts for message, fields in messages
+                        if message is not codec.LOCAL_POSITION_NED)
+        for address in addresses:
+            self.transport.sendto(data, address)
+
+
 class HilServer:
     """Serve `world`'s vehicles to PX4-API flight stacks; see the module docstring."""
 
@@ -327,7 +374,7 @@ class HilServer:
                  first_answer_timeout: float = 1.0, answer_timeout: float = 10.0,
                  target_sysid_base: int = TARGET_SYSID_BASE, sim_sysid: int = SIM_SYSID,
                  sim_compid: int = SIM_COMPID, default_baro: bool = True, record_truth: bool = True,
-                 stats: bool = False):
+                 stats: bool = False, targets_link: str | None = None):
         if speed is not None and not (speed > 0.0 and math.isfinite(speed)):
             raise ValueError(f"speed must be a positive number, got {speed}")
         if wait_for not in ("all", "any"):
@@ -355,6 +402,17 @@ class HilServer:
         self.first_answer_timeout, self.answer_timeout = first_answer_timeout, answer_timeout
         self.target_sysid_base, self.sim_sysid, self.sim_compid = target_sysid_base, sim_sysid, sim_compid
         self.record_truth = record_truth
+        if targets_link is not None:
+            try:
+                self._targets_conn = parse_connection(targets_link, supported=("udpin", "udpout"),
+                                                      instead="udpin:HOST:PORT or udpout:HOST:PORT")
+            except ConnectionStringError as exc:
+                raise ValueError(f"targets link {exc}") from None
+        else:
+            self._targets_conn = None
+        self.targets_link: _TargetsLink | None = None
+        self.targets_address: tuple[str, int] | None = None
+        self._stick_wall = [None] * len(world.targets)  # time.monotonic() of each target's last stick
         self._crc_table = codec.crc_extra_table()
         self._px4_order = [v.airframe.px4_order() for v in world.vehicles]
         self._links: list[_Link | None] = [None] * len(world.vehicles)
@@ -411,12 +469,34 @@ class HilServer:
         for i, port in enumerate(self.ports):
             log.info("vehicle %d (%s): waiting for a flight stack on tcp:%s:%d",
                      i, self.world.vehicles[i].name, self.host, port)
+        conn = self._targets_conn
+        if conn is not None:
+            try:
+                if conn.kind == "udpin":
+                    transport, self.targets_link = await loop.create_datagram_endpoint(
+                        lambda: _TargetsLink(self, None), local_addr=(conn.host, conn.port))
+                else:
+                    transport, self.targets_link = await loop.create_datagram_endpoint(
+                        lambda: _TargetsLink(self, (conn.host, conn.port)), local_addr=("127.0.0.1", 0))
+            except OSError as exc:
+                await self.close()
+                raise OSError(f"cannot open the targets link {conn.text} ({exc.strerror or exc})") from None
+            self.targets_address = transport.get_extra_info("sockname")[:2]
         return self.ports
+
+    def manual_control(self, target_sysid: int, x: float, y: float) -> None:
+        """A joystick's MANUAL_CONTROL addressed to `target_sysid`: drive that ground target."""
+        j = target_sysid - self.target_sysid_base
+        if 0 <= j < len(self.world.targets):
+            self.world.targets[j].drive(x, y)
+            self._stick_wall[j] = time.monotonic()
 
     async def close(self, timeout: float = 2.0) -> None:
         """Close every connection (queued bytes are flushed first) and stop listening."""
         for server in self._servers:
             server.close()
+        if self.targets_link is not None and self.targets_link.transport is not None:
+            self.targets_link.transport.close()
         links = [link for link in self._links if link is not None and link.transport is not None]
         for link in links:
             link.transport.close()
@@ -506,6 +586,8 @@ class HilServer:
         t = world.t
         t_us = int(round(t * 1e6))
         target_parts = self._target_messages(t)  # (j, [(Message, fields)]) or []
+        if target_parts and self.targets_link is not None:
+            self.targets_link.send(target_parts)
         self._n_pending = 0
         for i, vehicle in enumerate(world.vehicles):
             body = vehicle.body
@@ -813,6 +895,13 @@ class HilServer:
         positions, beat = self._target_broadcast.due(t)
         if not positions:
             return []
+        now = None
+        for j, since in enumerate(self._stick_wall):  # a joystick fallen silent lets go
+            if since is not None:
+                now = time.monotonic() if now is None else now
+                if now - since > STICK_HOLD:
+                    targets[j].release()
+                    self._stick_wall[j] = None
         ms = int(round(t * 1000.0)) & 0xFFFFFFFF
         out = []
         for j, target in enumerate(targets):
@@ -876,6 +965,9 @@ class HilServer:
                 log.info("vehicle %d: heartbeat from system %d component %d", link.index, frame.sysid, frame.compid)
                 if self._link_event is not None:
                     self._link_event.set()
+        elif msgid == MANUAL_CONTROL.id:
+            m = MANUAL_CONTROL.decode(frame.payload)
+            self.manual_control(m.target, m.x, m.y)
         elif msgid in (codec.COMMAND_LONG.id, codec.COMMAND_INT.id):
             m = (codec.COMMAND_LONG if msgid == codec.COMMAND_LONG.id else codec.COMMAND_INT).decode(frame.payload)
             self._on_command(link, frame, m.command, m.param1, m.param2)

@@ -165,6 +165,8 @@ SCENARIO_SCHEMA = {
         "start": Field(float, default=0.0, unit="s", min=0.0, doc="when to start moving"),
         "timed": Field(("rows", 3), default=(), doc="[[t, x, y], ...] piecewise-linear in time"),
         "velocities": Field(("rows", 3), default=(), doc="[[t, vx, vy], ...] piecewise-constant"),
+        "joystick_speed": Field(float, default=1.0, unit="m/s", min=0.0,
+                                doc="speed at full stick when a GCS drives it with MANUAL_CONTROL"),
     }), doc="ground targets (UGVs)"),
 }
 
@@ -310,5 +312,5 @@ def build_world(spec: WorldSpec) -> World:
     world.shoves = [Shove(**s) for s in spec.shoves]
     for t in spec.targets:
         world.add_target(GroundTarget(t["name"], t["position"], t["waypoints"], t["speed"], t["loop"],
-                                      t["start"], t["timed"], t["velocities"]))
+                                      t["start"], t["timed"], t["velocities"], t["joystick_speed"]))
     return world

@@ -1,9 +1,13 @@
 """Ground targets (UGVs): kinematic vehicles on z = 0, scriptable in time.
 
-Three ways to drive one:
+Three ways to script one:
   waypoints + speed   follow a polyline at constant speed (optionally looping), after `start`
   timed               [[t, x, y], ...]: piecewise-linear position in time (held after the last)
   velocities          [[t, vx, vy], ...]: piecewise-constant velocity from each time on
+and a joystick over any of them: `drive(x, y)` with MANUAL_CONTROL's stick values (-1000..1000,
+x forward = north, y right = east, as a GCS map shows them) moves it at `joystick_speed` m/s per
+full stick, the script suspended while a stick is held; `release()` stops it and the script
+resumes from where the target is (a `timed` script jumps back onto its path).
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ import math
 
 class GroundTarget:
     def __init__(self, name: str = "ugv", position=(0.0, 0.0), waypoints=(), speed: float = 0.0,
-                 loop: bool = False, start: float = 0.0, timed=(), velocities=()):
+                 loop: bool = False, start: float = 0.0, timed=(), velocities=(), joystick_speed: float = 1.0):
         self.name = name
         self.p = (float(position[0]), float(position[1]), 0.0)
         self.v = (0.0, 0.0, 0.0)
@@ -24,11 +28,23 @@ class GroundTarget:
         self.timed = sorted((float(t), float(x), float(y)) for t, x, y in timed)
         self.velocities = sorted((float(t), float(vx), float(vy)) for t, vx, vy in velocities)
         self._wp = 0
+        self.joystick_speed = float(joystick_speed)  # m/s at full stick
+        self.stick: tuple[float, float] | None = None  # (vx, vy) m/s, thesis frame, while driven
+
+    def drive(self, x: float, y: float) -> None:
+        """A joystick's stick (MANUAL_CONTROL x, y: -1000..1000, forward = north, right = east)."""
+        fx, fy = (max(-1.0, min(1.0, c / 1000.0)) if math.isfinite(c) else 0.0 for c in (x, y))
+        self.stick = (fx * self.joystick_speed, -fy * self.joystick_speed)  # east -> thesis y (west)
+
+    def release(self) -> None:
+        self.stick = None
 
     def step(self, t: float, dt: float) -> None:
         """Advance from t to t + dt."""
         x, y, _ = self.p
-        if self.timed:
+        if self.stick is not None:
+            nx, ny = x + self.stick[0] * dt, y + self.stick[1] * dt
+        elif self.timed:
             nx, ny = self._timed_position(t + dt)
         elif self.velocities:
             times = [row[0] for row in self.velocities]

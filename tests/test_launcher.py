@@ -32,7 +32,7 @@ def test_launch_pins_the_simulator_and_every_companion(tmp_path):
                         '[[vehicles]]\nposition = [3.0, 0.0, 0.0]\n')
     launch = Launch(scenario, gcs_port=None, api_base=None, sim_base=0, state_root=tmp_path / "state", cpus=[cpu])
     with launch:
-        assert len(launch.procs) == 3  # the simulator and two companions
+        assert len(launch.procs) == 4  # the simulator, the peer router and two companions
         for proc in launch.procs:
             assert proc.poll() is None
             assert os.sched_getaffinity(proc.pid) == {cpu}

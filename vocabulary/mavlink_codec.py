@@ -144,6 +144,7 @@ HIL_GPS = message(_dialect.MAVLink_hil_gps_message)
 HIL_STATE_QUATERNION = message(_dialect.MAVLink_hil_state_quaternion_message)
 ODOMETRY = message(_dialect.MAVLink_odometry_message)
 BATTERY_STATUS = message(_dialect.MAVLink_battery_status_message)
+MANUAL_CONTROL = message(_dialect.MAVLink_manual_control_message)
 
 
 # --- frames out -------------------------------------------------------------------------------------

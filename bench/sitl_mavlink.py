@@ -1,7 +1,7 @@
 """Lockstep SITL + companion over MAVLink: simulated seconds per wall second, 1 and 10 vehicles.
 
     .venv/bin/python bench/sitl_mavlink.py [--sim-seconds 60] [--pin none|same|split] [--vehicles 1,10] [--fly 10]
-                                           [--repeat N]
+                                           [--repeat N] [--no-peers]
 
 `quatstack sitl` (1 kHz physics, 250 Hz HIL_SENSOR) and one `quatstack companion` per vehicle
 run as separate processes on loopback, exactly as `quatstack up` starts them. The simulator runs
@@ -16,6 +16,9 @@ scheduler's choice (default, as `quatstack up`), same = every process on CPU 0 (
 split = the simulator on CPU 0 and the companions on CPU 1.  --repeat N runs each fleet size N
 times and prints every figure and their median (the machine may be shared: prefer ratios of
 figures measured in one session, alternating the trees compared).
+A fleet (more than one vehicle) runs as `quatstack up` runs it, with its peer router (`quatstack
+peers`) and every companion on it (--peer, PEER_RATE 10 Hz): the router's CPU per tick is printed
+too; --no-peers leaves them out (the fleets of the figures before the peer link).
 --profile DIR (with --fly) records both processes with py-spy (a dev dependency) over the
 measured window: DIR/simulator.txt and DIR/companion-sys1.txt, collapsed stacks (`--format raw`)
 for a flame graph or a grep; py-spy's sampling costs each process some speed meanwhile.
@@ -53,19 +56,19 @@ SENSOR_RATE = 250.0  # Hz: HIL_SENSOR ticks per simulated second (`quatstack sit
 PLACEMENTS = {"none": (None, None), "same": ([0], [0]), "split": ([1], [0])}  # (companions, simulator)
 
 
-def _fleet(tmp: Path, n: int, pin: str, duration: float | None = None) -> Launch:
+def _fleet(tmp: Path, n: int, pin: str, duration: float | None = None, peers: bool = True) -> Launch:
     """n thesis quads 3 m apart, each with 100 Hz mocap, placed on the CPUs of `pin`."""
     cpus, sim_cpus = PLACEMENTS[pin]
     scenario = tmp / f"fleet{n}.toml"
     scenario.write_text(f'name = "fleet{n}"\nduration = 3600.0\n'
                         + "".join(VEHICLE.format(x=3.0 * i) for i in range(n)))
     return Launch(scenario, gcs_port=None, api_base=None, sim_base=0, state_root=tmp / "state",
-                 duration=duration, cpus=cpus, sim_cpus=sim_cpus)
+                 duration=duration, cpus=cpus, sim_cpus=sim_cpus, peers=None if peers else False, armband=False)
 
 
-def measure(n: int, sim_seconds: float, pin: str = "none") -> float:
+def measure(n: int, sim_seconds: float, pin: str = "none", peers: bool = True) -> float:
     with tempfile.TemporaryDirectory() as tmp:
-        launch = _fleet(Path(tmp), n, pin, duration=sim_seconds)
+        launch = _fleet(Path(tmp), n, pin, duration=sim_seconds, peers=peers)
         started = time.perf_counter()
         with launch:
             simulator = launch.procs[0]
@@ -93,18 +96,19 @@ def _py_spy(pid: int, seconds: float, out: Path) -> subprocess.Popen:
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
-def measure_flying(n: int, wall_seconds: float, pin: str = "none",
-                   profile: Path | None = None) -> tuple[float, float, float]:
+def measure_flying(n: int, wall_seconds: float, pin: str = "none", profile: Path | None = None,
+                   peers: bool = True) -> tuple[float, float, float, float]:
     """Every vehicle armed and hovering at 2 m (a pymavlink ground station per vehicle on its API
     link, this process); the simulated time the first one reports (ATTITUDE time_boot_ms) over
     `wall_seconds` of wall time, after the take-offs: start-up excluded.  Returns that figure and
     the CPU time (user + system) per sensor tick of the simulator and of one companion (their
-    mean) over the same window, in microseconds."""
+    mean) and of the peer router (NaN without one) over the same window, in microseconds."""
     from missions.gcs_client import GcsClient
 
     with tempfile.TemporaryDirectory() as tmp:
-        launch = _fleet(Path(tmp), n, pin)
+        launch = _fleet(Path(tmp), n, pin, peers=peers)
         with launch:
+            names = list(launch.names)
             clients = []
             try:
                 for i, port in enumerate(launch.api_ports):
@@ -138,8 +142,10 @@ def measure_flying(n: int, wall_seconds: float, pin: str = "none",
         if not armed:
             raise RuntimeError("the first vehicle is not armed: the figure would not be a flight")
         ticks = (last - sim0) * 1e-3 * SENSOR_RATE
-        cpu = [(b - a) / ticks * 1e6 for a, b in zip(cpu0, cpu1)]
-        return (last - sim0) * 1e-3 / (wall1 - wall0), cpu[0], sum(cpu[1:]) / max(1, len(cpu) - 1)
+        cpu = {name: (b - a) / ticks * 1e6 for name, a, b in zip(names, cpu0, cpu1)}
+        companions = [c for name, c in cpu.items() if name.startswith("the companion")]
+        return ((last - sim0) * 1e-3 / (wall1 - wall0), cpu["the simulator"], sum(companions) / len(companions),
+                cpu.get("the peer router", math.nan))
 
 
 def main() -> None:
@@ -152,22 +158,24 @@ def main() -> None:
                         help="arm every vehicle, take off to 2 m, then measure over WALL_S wall seconds "
                              "(start-up excluded) instead of resting for --sim-seconds")
     parser.add_argument("--repeat", type=int, default=1, help="runs per fleet size; the median is printed too")
+    parser.add_argument("--no-peers", action="store_true", help="fleets without the peer router and --peer")
     parser.add_argument("--profile", type=Path, default=None, metavar="DIR",
                         help="with --fly: py-spy both processes over the window into DIR (collapsed stacks)")
     args = parser.parse_args()
     print(f"built-in physics step: {physics_step()}, event loop: {loop_name()} "
           "(the simulator and the companions inherit this environment)")
     print(f"{'vehicles':>8s} {'pin':>5s} {'state':>7s} {'sim s / wall s':>15s}"
-          + ("  CPU us/tick: simulator, each companion" if args.fly else ""))
+          + ("  CPU us/tick: simulator, each companion, peer router" if args.fly else ""))
     state = "flying" if args.fly else "resting"
     for n in (int(v) for v in args.vehicles.split(",") if v):
         figures = []
         for _ in range(max(1, args.repeat)):
             if args.fly:
-                figure, sim_cpu, companion_cpu = measure_flying(n, args.fly, args.pin, args.profile)
-                cpu = f"  {sim_cpu:11.0f} {companion_cpu:14.0f}"
+                figure, sim_cpu, companion_cpu, router_cpu = measure_flying(n, args.fly, args.pin, args.profile,
+                                                                            peers=not args.no_peers)
+                cpu = f"  {sim_cpu:11.0f} {companion_cpu:14.0f} {router_cpu:11.1f}"
             else:
-                figure, cpu = measure(n, args.sim_seconds, args.pin), ""
+                figure, cpu = measure(n, args.sim_seconds, args.pin, peers=not args.no_peers), ""
             figures.append(figure)
             print(f"{n:8d} {args.pin:>5s} {state:>7s} {figure:15.1f}{cpu}", flush=True)
         if len(figures) > 1:

@@ -162,6 +162,8 @@ BENCH = {
         "--fly 1 --vehicles 1 --repeat 1 --pin split",
     "QUATSTACK_PURE_PYTHON=1 .venv/bin/python bench/sitl_mavlink.py --fly 8 --vehicles 1,10": "--fly 1 --vehicles 1",
     ".venv/bin/python bench/sitl_mavlink.py --sim-seconds 60": "--sim-seconds 2 --vehicles 1",
+    ".venv/bin/python bench/sitl_mavlink.py --fly 15 --vehicles 20": "--fly 1 --vehicles 2",
+    ".venv/bin/python bench/sitl_mavlink.py --fly 15 --vehicles 20 --no-peers": "--fly 1 --vehicles 2 --no-peers",
     ".venv/bin/python bench/hil_codec.py --quick": "--quick",
     ".venv/bin/python bench/latency.py --sim-seconds 30 --repeat 3 --kinds fly":
         "--sim-seconds 1 --repeat 1 --kinds fly",
@@ -216,6 +218,9 @@ ELSEWHERE = {
         "tests/test_armband.py::test_the_regeneration_command_writes_both_recordings",
     'docs/GESTURES.md: {"t": 12.34, "q": [0.996195, 0.0, 0.087156, 0.0], "emg": [3, -5, 2, 0, -1, 7, -4, 1], "pose": 0}':
         "tests/test_armband.py::test_the_documented_record_reads",
+    "quatstack peers": "tests/test_help_examples.py::test_peers_examples_forward_between_members (its --help example)",
+    "quatstack peers --loss 0.2 --delay 0.1 --jitter 0.02 --seed 7":
+        "tests/test_help_examples.py::test_peers_examples_forward_between_members (its --help example)",
     "dask scheduler --port 8786": "tests/test_campaign.py::test_the_documented_cluster_commands_run_a_campaign",
     "dask worker tcp://HEAD:8786 --nworkers 2 --nthreads 1":
         "tests/test_campaign.py::test_the_documented_cluster_commands_run_a_campaign",
@@ -258,6 +263,7 @@ SHOWN = {
     "docs/sitl.md: stats: lockstep, 10000 physics steps, 2500 sensor ticks at 250 Hz, simulated 10.000 s in 0.880 s "
     "(11.4x real time), 47 % of it waiting for the stacks; built-in physics step compiled (sitl/_quadrotor_step.c)":
         "output",
+    "docs/FLEETS.md: companion sys1 --udpout--\\                       /--> companion sys2, sys3, ...": "diagram",
     "docs/gcs.md: {": "data (test_data_blocks_read)",
     "docs/gcs.md: QGC WPL 110": "data (test_data_blocks_read)",
     'docs/jsbsim.md: [[vehicles]]': "data (test_data_blocks_read)",

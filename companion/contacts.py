@@ -2,7 +2,7 @@
 
     contacts = Contacts()
     contacts.heard(t, sysid, p=(x, y, z), v=(vx, vy, vz))   # a position report, local thesis frame
-    contacts.heard(t, sysid, kind=MAV_TYPE)                  # a HEARTBEAT: what it is
+    contacts.heard(t, sysid, kind=MAV_TYPE, status=MAV_STATE)  # a HEARTBEAT: what it is, how it is
     contacts.expire(t, max_age)                              # the planner loop, LOOP_PLAN_HZ
     contacts.get(200).p, contacts.fresh(t, 1.0)
 
@@ -34,7 +34,7 @@ class Contact:
     p: Vec3 | None = None  # m, local thesis frame (north, west, up)
     v: Vec3 | None = None  # m/s
     t: float | None = None  # flight clock of the last position report
-    status: int | None = None  # MAV_STATE from its HEARTBEAT.system_status (5 critical, 6 emergency)
+    status: int | None = None  # MAV_STATE from its HEARTBEAT's system_status (5 CRITICAL, 6 EMERGENCY, ...)
 
     def position_at(self, t: float) -> Vec3 | None:
         """The last position carried forward with its velocity to flight time t."""

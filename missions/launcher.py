@@ -9,10 +9,10 @@ the simulator serves vehicle i on TCP 4560 + i. A base of 0 / None picks free po
 (tests, demo). Companion i listens for armband datagrams on UDP 127.0.0.1:armband_base + i, free
 ports by default (`quatstack up` asks for 14650; `armband=False`: no armband socket), so that
 launches side by side never meet on a fixed armband port.
-Fleets (more than one vehicle, or a `[peers]` table): a `quatstack peers` router on UDP
-127.0.0.1:peer_port (free by default; `quatstack up` asks for 14600) with the table's loss, delay
-and jitter (seeded by the scenario's seed), and every companion gets `--peer udpout:` to it and
-the table's rate as PEER_RATE (`peers=False`: no router; True: one even for a single vehicle).
+Fleets (more than one vehicle): a `quatstack peers` router on UDP 127.0.0.1:peer_port (free by
+default; `quatstack up` asks for 14600) with the scenario's `[peers]` loss, delay and jitter
+(seeded by the scenario's seed), and every companion gets `--peer udpout:` to it and the table's
+rate as PEER_RATE (`peers=False`: no router; True: one even for a single vehicle).
 Ground targets: a scenario with `[[targets]]` gets them as MAVLink systems for ground stations on
 UDP 127.0.0.1:targets_port (free by default; `quatstack up` asks for 14590), where a joystick's
 MANUAL_CONTROL to a target's system id drives it (`quatstack sitl --targets-link`).
@@ -126,9 +126,8 @@ class Launch:
         self.armband_ports = ([(armband_base + i) if armband_base else free_udp_port() for i in range(n)]
                               if armband else [])  # UDP, companion i listens for armband datagrams
         self.sim_base = sim_base
-        table = getattr(self.scenario, "peers", None)  # the scenario's [peers]: rate, loss, delay, jitter
-        self.peer_settings = dict(table) if isinstance(table, dict) else dict(vars(table)) if table else {}
-        self.peers = (n > 1 or bool(table)) if peers is None else bool(peers)
+        self.peer_settings = dict(self.scenario.peers or {})  # [peers]: rate, loss, delay, jitter
+        self.peers = n > 1 if peers is None else bool(peers)
         self.peer_port = (peer_port if peer_port else free_udp_port()) if self.peers else None
         self.targets_port = (targets_port if targets_port else free_udp_port()) if self.scenario.targets else None
         self.state_root = Path(state_root) if state_root else Path.home() / ".local" / "state" / "quatstack"

@@ -7,8 +7,9 @@
 Every companion started with `--peer udpout:HOST:PORT` sends its datagrams here; each datagram is
 forwarded, whole and unchanged, to every *other* address that has sent one (a member: the first
 datagram makes a sender one).  On the way each copy, per receiver, is lost with probability `loss`
-and otherwise held for `delay` + U(0, `jitter`) seconds (copies may so overtake each other, as on
-a radio), all drawn from one random.Random(seed).
+and otherwise held for `delay` + U(-`jitter`, `jitter`) seconds, never below 0 (copies may so
+overtake each other, as on a radio; the in-process peer channel's law, missions/peer_channel.py),
+all drawn from one random.Random(seed).
 
 Which clock the delay is on (`clock`):
 - "flight" (default): the fleet's flight clock, the largest `time_boot_ms` of the GLOBAL_POSITION_INT
@@ -86,7 +87,7 @@ class PeerRouter(asyncio.DatagramProtocol):
             if loss and rng.random() < loss:
                 self.lost += 1
                 continue
-            wait = delay + (rng.uniform(0.0, jitter) if jitter else 0.0)
+            wait = delay + rng.uniform(-jitter, jitter) if jitter else delay
             if wait <= 0.0:
                 self._send(data, other)
             elif flight:

@@ -26,7 +26,7 @@ examples:
   quatstack peers --loss 0.2 --delay 0.1 --jitter 0.02 --seed 7
 
 --loss is the fraction of copies lost (each receiver's copy drawn on its own); a copy that
-arrives is held --delay + U(0, --jitter) seconds. --clock flight (default) counts those seconds
+arrives is held --delay + U(-J, +J) seconds (J = --jitter; never below 0). --clock flight (default) counts those seconds
 on the fleet's flight clock (the time_boot_ms of the GLOBAL_POSITION_INT it carries), right for
 lockstep SITL at any speed; --clock wall on the wall clock (real-time runs). docs/FLEETS.md.
 """
@@ -67,7 +67,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--loss", type=_fraction, default=0.0, metavar="F", help="fraction of copies lost (default 0)")
     p.add_argument("--delay", type=_seconds, default=0.0, metavar="S", help="delay of each copy, s (default 0)")
     p.add_argument("--jitter", type=_seconds, default=0.0, metavar="S",
-                   help="a uniform 0..S s more per copy (default 0)")
+                   help="each copy's delay spread uniformly over delay +- S, never below 0 (default 0)")
     p.add_argument("--seed", type=seed, default=0, metavar="N", help="seed of the loss and jitter draws (default 0)")
     p.add_argument("--clock", choices=("flight", "wall"), default="flight",
                    help="which clock --delay and --jitter are on (default flight)")

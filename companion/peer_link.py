@@ -34,8 +34,7 @@ from vocabulary import mavlink_codec as codec
 from vocabulary.connections import ConnectionStringError, parse_connection
 
 PEER_COMPID = 1  # MAV_COMP_ID_AUTOPILOT1: the vehicle itself speaks
-_HEARD = {codec.HEARTBEAT.id: codec.HEARTBEAT.crc_extra,
-          codec.GLOBAL_POSITION_INT.id: codec.GLOBAL_POSITION_INT.crc_extra}
+_HEARD = {m.id: bytes([m.crc_extra]) for m in (codec.HEARTBEAT, codec.GLOBAL_POSITION_INT)}  # id -> CRC extra
 
 
 class PeerLinkError(ValueError):
@@ -53,20 +52,39 @@ def peer_address(text: str):
 
 def reports_of(data: bytes, own_sysid: int) -> tuple[list[ContactReport], int]:
     """The ContactReports of one datagram (other systems' HEARTBEAT / GLOBAL_POSITION_INT) and the
-    number of bytes that were not good frames."""
-    parser = codec.FrameParser((), _HEARD)
+    number of frames in it that were not good MAVLink.  A lean walk over the frames by their length
+    bytes (a datagram holds whole frames; a fleet's companion reads 19 of them per report period),
+    CRC-checked only for the two messages read, our own echo skipped before that."""
     reports = []
-    for frame in parser.feed(data):
-        if frame.sysid == own_sysid:
+    bad = 0
+    pos, end = 0, len(data)
+    crc, heard = codec.crc16_mcrf4xx, _HEARD
+    while pos < end:
+        magic = data[pos]
+        if magic == codec.MAGIC_V1 and pos + 8 <= end:  # a MAVLink 1 frame: not what peers send
+            pos += 8 + data[pos + 1]
             continue
-        if frame.msgid == codec.HEARTBEAT.id:
-            m = codec.HEARTBEAT.decode(frame.payload)
-            reports.append(ContactReport(frame.sysid, kind=m.type, status=m.system_status))
-        else:
-            m = codec.GLOBAL_POSITION_INT.decode(frame.payload)
-            reports.append(ContactReport(frame.sysid, lat=m.lat * 1e-7, lon=m.lon * 1e-7, alt=m.alt * 1e-3,
-                                         v=(m.vx * 0.01, -m.vy * 0.01, -m.vz * 0.01)))  # NED -> thesis
-    return reports, parser.bytes_skipped + len(parser.pending)
+        if magic != codec.MAGIC_V2 or pos + 12 > end:
+            return reports, bad + 1
+        n, incompat, sysid = data[pos + 1], data[pos + 2], data[pos + 5]
+        size = 12 + n + (codec.SIGNATURE_LEN if incompat & codec.INCOMPAT_SIGNED else 0)
+        if pos + size > end:
+            return reports, bad + 1
+        msgid = data[pos + 7] | data[pos + 8] << 8 | data[pos + 9] << 16
+        extra = heard.get(msgid)
+        if extra is not None and sysid != own_sysid:
+            crc_at = pos + 10 + n
+            if crc(data[pos + 1:crc_at] + extra) != data[crc_at] | data[crc_at + 1] << 8:
+                bad += 1
+            elif msgid == codec.HEARTBEAT.id:
+                m = codec.HEARTBEAT.decode(data[pos + 10:crc_at])
+                reports.append(ContactReport(sysid, kind=m.type, status=m.system_status))
+            else:
+                m = codec.GLOBAL_POSITION_INT.decode(data[pos + 10:crc_at])
+                reports.append(ContactReport(sysid, lat=m.lat * 1e-7, lon=m.lon * 1e-7, alt=m.alt * 1e-3,
+                                             v=(m.vx * 0.01, -m.vy * 0.01, -m.vz * 0.01)))  # NED -> thesis
+        pos += size
+    return reports, bad
 
 
 class PeerLink(asyncio.DatagramProtocol):

@@ -248,3 +248,24 @@ def test_a_single_vehicle_gets_no_router():
     from missions.launcher import Launch
     launch = Launch("hover", gcs_port=None, api_base=None)
     assert not launch.peers and launch.peer_port is None
+
+
+def test_a_datagram_gives_the_other_systems_reports_and_counts_bad_frames():
+    from companion.peer_link import reports_of
+    other, own, v1 = codec.Packer(7, 1), codec.Packer(3, 1), bytes([codec.MAGIC_V1, 0, 0, 3, 1, 0, 0, 0])
+    good = (other.pack(codec.HEARTBEAT, 2, 12, 129, 0, 6, 3)  # MAV_STATE_EMERGENCY: a faulty peer
+            + own.pack(codec.HEARTBEAT, 2, 12, 129, 0, 4, 3)  # our own echo
+            + other.pack(codec.COMMAND_ACK, 400, 0, 0, 0, 0, 0)  # not read
+            + v1
+            + other.pack(codec.GLOBAL_POSITION_INT, 1500, 494179000, 28261000, 41500, 1500, 100, -200, 50, 0))
+    reports, bad = reports_of(good, own_sysid=3)
+    assert bad == 0 and [r.sysid for r in reports] == [7, 7]
+    assert (reports[0].kind, reports[0].status) == (MAV_TYPE_QUADROTOR, 6)
+    assert (reports[1].lat, reports[1].lon, reports[1].alt) == pytest.approx((49.4179, 2.8261, 41.5))
+    assert reports[1].v == pytest.approx((1.0, 2.0, -0.5))  # NED cm/s -> thesis m/s (north, west, up)
+    broken = bytearray(good)
+    broken[12] ^= 0xFF  # inside the first frame's payload: its CRC fails
+    reports, bad = reports_of(bytes(broken), own_sysid=3)
+    assert bad == 1 and [r.status for r in reports if r.kind is not None] == []
+    assert reports_of(good[:-3], own_sysid=3)[1] == 1  # cut short: the last frame is bad
+    assert reports_of(b"not mavlink", own_sysid=3) == ([], 1)

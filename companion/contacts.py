@@ -22,7 +22,9 @@ Vec3 = tuple[float, float, float]
 
 
 PARAMS = [Param("NAV_CONT_TOUT", 5.0, "s", "a target or peer not heard from this long is forgotten (flight clock)",
-                min=0.1)]
+                min=0.1),
+          Param("PEER_RATE", 10.0, "Hz", "own HEARTBEAT + GLOBAL_POSITION_INT sent on the peer link (--peer), "
+                "flight clock; 0 = listen only", min=0.0, max=100.0)]
 
 
 @dataclass(slots=True)

@@ -213,3 +213,16 @@ def test_the_documented_fleet_tables_load_and_fly():
     run_scenario(sc, on_tick=lambda t, pilots: seen.setdefault("p", pilots))
     first, second = seen["p"]
     assert first.vehicle.contacts.get(2).kind == 2 and second.vehicle.contacts.get(1).kind == 2  # they hear each other
+
+
+def test_a_peer_in_a_failsafe_is_still_kept_clear_only_a_declared_fault_drops_it():
+    """A peer whose GCS link is lost says MAV_STATE_CRITICAL and still flies: dropping its terms would
+    let the others fly into it. Only EMERGENCY (declared faulty, MAV_CMD_USER_3) or worse is δ_j = 0."""
+    from companion.vehicle import Vehicle
+    from missions.runner import vehicle_model
+    from sitl.airframe import load_airframe
+    vehicle = Vehicle(vehicle_model(load_airframe("ardrone2")), {})
+    for sysid, status in ((2, None), (3, 5), (4, MAV_STATE_EMERGENCY), (5, 8)):  # 5: CRITICAL, 8: TERMINATION
+        vehicle.contacts.heard(1.0, sysid, kind=2, p=(float(sysid), 0.0, 1.0), v=(0.0, 0.0, 0.0), status=status)
+    views = {n.sysid: n.healthy for n in vehicle.modes["FORMATION"].neighbours(1.0)}
+    assert views == {2: True, 3: True, 4: False, 5: False}

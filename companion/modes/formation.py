@@ -9,8 +9,9 @@ Each planning step (every FRM_DT s, in the planner loop) it builds what the plan
 (companion/planners/: 0 pso, 1 apf, 2 mpc) needs (companion/planners/base.py):
     own          its own estimate
     neighbours   every quadrotor heard (ctx.contacts, HEARTBEAT type 2) with a position report at most
-                 FRM_PEER_TOUT s old; one whose HEARTBEAT system_status is MAV_STATE_CRITICAL (5) or
-                 worse is faulty: healthy False, delta_j = 0 of (4.35)-(4.37)
+                 FRM_PEER_TOUT s old; one whose HEARTBEAT system_status is MAV_STATE_EMERGENCY (6) or
+                 worse (declared faulty) is faulty: healthy False, delta_j = 0 of (4.35)-(4.37); a
+                 peer in a failsafe or without its GCS (CRITICAL) still flies and is still kept clear
     target       a point a ground station set (MAV_CMD_USER_2), else the ground vehicle of system id
                  FRM_TGT_SYSID (0: the lowest ground vehicle, HEARTBEAT type 10, heard), at FRM_ALT
 and flies p_di = p_i + h* (4.27) until the next step: a reference at (x + h_x, y + h_y) and the
@@ -46,7 +47,7 @@ from companion.reports import ACCEPTED, Severity
 FORMATION_MAIN = 15  # PX4 custom main mode (PX4 uses 1-11; 12 the tests' examples, 13 THROW, 14 GESTURE)
 MAV_CMD_USER_2, MAV_CMD_USER_3 = 31011, 31012
 MAV_TYPE_QUADROTOR, MAV_TYPE_GROUND_ROVER = 2, 10
-MAV_STATE_CRITICAL = 5  # a peer at this system_status or worse is faulty
+MAV_STATE_EMERGENCY = 6  # a peer at this system_status or worse is faulty (CRITICAL still flies)
 
 
 MODE_PARAMS = [
@@ -211,7 +212,7 @@ class Formation(Mode):
         for c in self.ctx.contacts.fresh(t, age):
             if c.kind != MAV_TYPE_QUADROTOR or c.sysid == self.ctx.sysid:
                 continue
-            healthy = c.status is None or c.status < MAV_STATE_CRITICAL
+            healthy = c.status is None or c.status < MAV_STATE_EMERGENCY
             out.append(AgentView(c.sysid, c.position_at(t), c.v or (0.0, 0.0, 0.0), healthy))
         return out
 

@@ -78,9 +78,9 @@ def test_mpc_keeps_the_safety_distance_from_an_agent_coming_at_it():
     (ApfPlanner, {"APF_R0": 0.0}, "APF_R0"),
     (ApfPlanner, {"APF_K_TGT": 1.5}, "APF_K_TGT"),
     (ApfPlanner, {"FRM_H_NORM": -0.1}, "FRM_H_NORM"),
-    (MpcPlanner, {"MPC_HORIZON": 0}, "MPC_HORIZON"),
-    (MpcPlanner, {"MPC_HORIZON": 2.5}, "MPC_HORIZON"),
-    (MpcPlanner, {"MPC_DT": float("nan")}, "MPC_DT"),
+    (MpcPlanner, {"FMPC_HORIZON": 0}, "FMPC_HORIZON"),
+    (MpcPlanner, {"FMPC_HORIZON": 2.5}, "FMPC_HORIZON"),
+    (MpcPlanner, {"FMPC_DT": float("nan")}, "FMPC_DT"),
     (MpcPlanner, {"FRM_SIGMA": 0.0}, "FRM_SIGMA"),
 ])
 def test_bad_parameters_are_refused_by_name(cls, bad, message):

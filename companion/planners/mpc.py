@@ -5,8 +5,8 @@
     h = planner.plan(t, own, neighbours, target)
 
 Model: agent i as a point that the local controller moves by h_k each planning step,
-p_{k+1} = p_k + h_k, k = 0..N−1 (N = MPC_HORIZON); the neighbours keep their heard velocity,
-q_j(k) = q_j + k Δt v_j (Δt = MPC_DT; MPC_PREDICT 0 holds them still). The formation terms of
+p_{k+1} = p_k + h_k, k = 0..N−1 (N = FMPC_HORIZON); the neighbours keep their heard velocity,
+q_j(k) = q_j + k Δt v_j (Δt = FMPC_DT; FMPC_PREDICT 0 holds them still). The formation terms of
 the PSO's cost (companion/planners/fleet_cost.py: Ξ'_i, δ_j, ρ, a_ij, d_ip, d_ij) are linearised
 around the current positions, ‖x − q‖ ≈ d_0 + g·(x − p_0) with g = (p_0 − q)/d_0, which makes
 the problem a QP over the N steps and the slacks s_kj >= 0:
@@ -35,13 +35,13 @@ from companion.planners.fleet_cost import FLEET_COST_PARAMS, CostSettings, clip_
 from companion.planners.live_params import LiveParams
 
 MPC_PARAMS = [
-    Param("MPC_HORIZON", 10, "", "N: planning steps in the horizon", min=1, max=50, integer=True),
-    Param("MPC_DT", 0.1, "s", "Δt of one model step, the planning period (FRM_DT)", min=0.01, max=5.0),
-    Param("MPC_R", 0.05, "1/m^2", "r: weight of each step's length ‖h_k‖²", min=0.0, max=1000.0),
-    Param("MPC_S", 0.5, "1/m^2", "s: weight of each change of step ‖h_k − h_k−1‖²", min=0.0, max=1000.0),
-    Param("MPC_SLACK", 1000.0, "1/m^2", "M: weight of the safety constraints' slack (soft constraints)",
+    Param("FMPC_HORIZON", 10, "", "N: planning steps in the horizon", min=1, max=50, integer=True),
+    Param("FMPC_DT", 0.1, "s", "Δt of one model step, the planning period (FRM_DT)", min=0.01, max=5.0),
+    Param("FMPC_R", 0.05, "1/m^2", "r: weight of each step's length ‖h_k‖²", min=0.0, max=1000.0),
+    Param("FMPC_S", 0.5, "1/m^2", "s: weight of each change of step ‖h_k − h_k−1‖²", min=0.0, max=1000.0),
+    Param("FMPC_SLACK", 1000.0, "1/m^2", "M: weight of the safety constraints' slack (soft constraints)",
           min=1.0, max=1e8),
-    Param("MPC_PREDICT", 1, "", "1: neighbours move on at their heard velocity over the horizon; 0: held still",
+    Param("FMPC_PREDICT", 1, "", "1: neighbours move on at their heard velocity over the horizon; 0: held still",
           min=0, max=1, integer=True),
 ]
 
@@ -63,8 +63,8 @@ class MpcProblem:
     def __init__(self, settings: CostSettings, values, own: AgentView, neighbours: list[AgentView],
                  target: Vec3, previous: np.ndarray):
         terms = formation_terms(settings, own, neighbours, target)
-        n, dims = values["MPC_HORIZON"], settings.dims
-        dt = values["MPC_DT"] if values["MPC_PREDICT"] else 0.0
+        n, dims = values["FMPC_HORIZON"], settings.dims
+        dt = values["FMPC_DT"] if values["FMPC_PREDICT"] else 0.0
         healthy = [j for j in range(len(terms.members)) if terms.delta[j] > 0.0]
         self.n, self.dims, self.k = n, dims, len(healthy)
         steps, self.size = n * dims, n * dims + n * len(healthy)
@@ -82,17 +82,17 @@ class MpcProblem:
             blocks.append((rows, d_j - terms.d_agents - horizon * drift, terms.weight_now[j]))
             safety_rows.append(rows)
             safety_lower.append(settings.safety - d_j + horizon * drift)
-        blocks.append((np.eye(steps), np.zeros(steps), values["MPC_R"]))
+        blocks.append((np.eye(steps), np.zeros(steps), values["FMPC_R"]))
         change = np.kron(np.eye(n) - np.eye(n, k=-1), np.eye(dims))
         start = np.zeros(steps)
         start[:dims] = -np.asarray(previous[:dims], dtype=float)  # h_0 − h_{−1}
-        blocks.append((change, start, values["MPC_S"]))
+        blocks.append((change, start, values["FMPC_S"]))
         hessian, linear = np.zeros((self.size, self.size)), np.zeros(self.size)
         for rows, offset, weight in blocks:
             hessian[:steps, :steps] += 2.0 * weight * rows.T @ rows
             linear[:steps] += 2.0 * weight * rows.T @ offset
         slacks = slice(steps, self.size)
-        hessian[slacks, slacks] += 2.0 * values["MPC_SLACK"] * np.eye(self.size - steps)
+        hessian[slacks, slacks] += 2.0 * values["FMPC_SLACK"] * np.eye(self.size - steps)
         # constraints: the box, the octagon, safety (+ its slack, slot j of step k at k·K + j), slack >= 0
         octagon = np.zeros((8, dims))
         octagon[:, :2] = _OCTAGON
@@ -155,7 +155,7 @@ def structure(settings: CostSettings, values, shape: tuple[int, int, int]) -> Mp
     n, dims, k = shape
     slant = np.array([0.3, 0.4, 0.5])
     others = [AgentView(j + 1, tuple(slant * (j + 2)), tuple(slant)) for j in range(k)]
-    return MpcProblem(settings, {**values, "MPC_PREDICT": 1}, AgentView(0, (0.0, 0.0, 0.0)), others,
+    return MpcProblem(settings, {**values, "FMPC_PREDICT": 1}, AgentView(0, (0.0, 0.0, 0.0)), others,
                       tuple(-5.0 * slant), np.ones(3))
 
 

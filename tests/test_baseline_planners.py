@@ -90,7 +90,7 @@ def test_bad_parameters_are_refused_by_name(cls, bad, message):
 
 def test_the_registry_gives_the_baselines_with_their_parameters():
     assert isinstance(make_planner("apf", {}), ApfPlanner) and isinstance(make_planner("mpc", {}), MpcPlanner)
-    for cls, prefix in ((ApfPlanner, "APF_"), (MpcPlanner, "MPC_")):
+    for cls, prefix in ((ApfPlanner, "APF_"), (MpcPlanner, "FMPC_")):
         names = [p.name for p in cls.PARAMS]
         assert len(names) == len(set(names)) and any(n.startswith(prefix) for n in names)
         assert "FRM_H_NORM" in names  # the same bounds as the PSO's

@@ -152,6 +152,7 @@ BENCH = {
     ".venv/bin/python bench/quat_ops.py": "--repeat 1 --number 200",
     ".venv/bin/python bench/controller_cost.py": "--calls 200 --repeat 1",
     ".venv/bin/python bench/kalman_cost.py": "--calls 200 --repeat 1",
+    ".venv/bin/python bench/pso.py": "--problems 3 --repeat 1",
     ".venv/bin/python bench/controllers.py": "--only state_feedback --duration 0.3 --out {tmp}",
     ".venv/bin/python bench/onboard_tick.py": "--frames 200 --repeat 1",
     ".venv/bin/python bench/jsbsim_rotor_curve.py": "--settle 0.05",
@@ -182,7 +183,7 @@ BENCH = {
 }
 # what each benchmark's table starts with (its header line)
 BENCH_TABLE = {
-    "sim_speed.py": "physics steps/s", "quat_ops.py": "numpy/pure", "controller_cost.py": "us/update",
+    "sim_speed.py": "physics steps/s", "pso.py": "µs per step wall", "quat_ops.py": "numpy/pure", "controller_cost.py": "us/update",
     "kalman_cost.py": "filterpy µs", "controllers.py": "wrote", "onboard_tick.py": "µs per frame",
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
     "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
@@ -240,6 +241,7 @@ CANNOT_RUN = {
     "pip install pyinstrument; pyinstrument -m missions.cli run SCENARIO": "needs PyPI; not a dependency",
     "pip install py-spy": "needs PyPI; not a dependency (bench/sitl_mavlink.py --profile uses it)",
     "pip install 'quatstack[cluster]'": "needs PyPI; the cluster extra (distributed) is in the dev install, make setup",
+    ".venv/bin/pip install -e '.[bench]'": "needs PyPI; pyswarms, for bench/pso.py only (which runs without it, in BENCH)",
     "docs/bridges.md: companion board (Raspberry Pi, Jetson)              PX4 flight controller":
         "a wiring diagram: a companion on a serial port (/dev/ttyAMA0) of a real PX4 board",
 }
@@ -548,6 +550,7 @@ PYTHON.update({
     "docs/bridges.md: import numpy as np": None,  # test_rotorpy_driver_flies_with_the_companion
     "docs/GESTURES.md: from companion.control.base import VehicleState": (
         "", "", r"^\['climb', 'loop', 'brake', 'return'\] back at the start after \d+\.\d s$"),
+    "docs/FLEETS.md: from companion.planners import make_planner": ("", "print('h =', h)\n", r"^h = \(-?0\.\d+, "),
 })
 
 # Runs a block as the REPL would: top-level `await` allowed, a last expression printed.

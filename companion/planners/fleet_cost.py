@@ -151,6 +151,7 @@ class FormationTerms:
     points: np.ndarray  # (k, dims) their positions p_j
     d_agents: float  # d_ij
     delta: np.ndarray  # (k,) δ_j: 1 healthy, 0 faulty (4.35)-(4.37)
+    distance_now: np.ndarray  # (k,) today's d_ij(t) = ‖p_j − p_i‖
     weight_now: np.ndarray  # (k,) a_ij at today's d_ij(t) (4.31)
 
 
@@ -161,10 +162,11 @@ def formation_terms(settings: CostSettings, own: AgentView, neighbours: list[Age
     d_ip, d_ij = desired_distances(settings, 1 + sum(1 for n in neighbours if n.healthy))
     here = _flat(own.p, dims)
     points = [_flat(n.p, dims) for n in members]
-    weight_now = [1.0 + math.exp((settings.safety - math.dist(here, q)) / settings.sigma) for q in points]
+    now = [math.dist(here, q) for q in points]
+    weight_now = [1.0 + math.exp((settings.safety - d) / settings.sigma) for d in now]
     return FormationTerms(np.array(here), np.array(_flat(target, dims)), d_ip, tuple(members),
                           np.array(points).reshape(len(members), dims), d_ij,
-                          np.array([1.0 if n.healthy else 0.0 for n in members]), np.array(weight_now))
+                          np.array([1.0 if n.healthy else 0.0 for n in members]), np.array(now), np.array(weight_now))
 
 
 class AgentCost:
@@ -173,42 +175,51 @@ class AgentCost:
     def __init__(self, settings: CostSettings, terms: FormationTerms):
         self.settings, self.terms = settings, terms
         # the target first, then the neighbours: one distance matrix for all the terms
-        points = np.vstack([terms.target[None, :], terms.points])
-        self._desired = np.array([terms.d_target] + [terms.d_agents] * len(terms.points))
+        self._desired = np.array([terms.d_target] + [terms.d_agents] * len(terms.points))[:, None]
         self._weights = np.concatenate([[settings.rho], terms.delta * terms.weight_now])
         self._delta = terms.delta
         self._dims = settings.dims
-        self._p = terms.p
-        self._points = points
-        if self._dims == 2:  # in the plane a point is a complex number: abs() is the distance in one call
-            self._p_c = complex(terms.p[0], terms.p[1])
-            self._points_c = points[:, 0] + 1j * points[:, 1]
+        # (1 + k, dims): the points relative to p_i, so that a candidate h is compared with them directly
+        self._relative = np.vstack([terms.target[None, :], terms.points]) - terms.p
+        self._relative_c = (self._relative[:, 0] + 1j * self._relative[:, 1])[:, None]
 
     def distances(self, h: np.ndarray) -> np.ndarray:
-        """(P, 1 + k): the candidates' distances to the target, then to each member of Ξ'_i."""
-        if self._dims == 2:
-            if h.shape[1] == 2 and h.dtype == np.float64 and h.flags.c_contiguous:
-                x = h.view(np.complex128)[:, 0] + self._p_c
-            else:
-                x = (h[:, 0] + 1j * h[:, 1]) + self._p_c
-            return np.abs(self._points_c[None, :] - x[:, None])
-        diff = self._points[None, :, :] - (self._p + h[:, :3])[:, None, :]
-        return np.sqrt(np.einsum("pkd,pkd->pk", diff, diff))
+        """(1 + k, P): the candidates' distances to the target, then to each member of Ξ'_i."""
+        if self._dims == 2 and h.shape[1] == 2 and h.dtype == np.float64 and h.flags.c_contiguous:
+            # in the plane a point is a complex number: one subtraction and one abs() for all distances
+            return np.abs(self._relative_c - h.view(np.complex128)[:, 0])
+        d = self._relative[:, 0, None] - h[:, 0]
+        square = d * d
+        for axis in range(1, self._dims):
+            d = self._relative[:, axis, None] - h[:, axis]
+            d *= d
+            square += d
+        return np.sqrt(square, out=square)
 
     def __call__(self, h: np.ndarray) -> np.ndarray:
         distance = self.distances(h)
-        error = distance - self._desired
+        error = distance - self._desired if self.settings.aij_at_candidate else distance
+        if error is distance:
+            error -= self._desired  # distance is not needed again: in place
         if not self.settings.cost_literal:
             np.abs(error, out=error)
         if not self.settings.aij_at_candidate:
-            return error @ self._weights
+            return self._weights.dot(error)
         s = self.settings
-        weights = 1.0 + np.exp((s.safety - distance[:, 1:]) / s.sigma)
-        return s.rho * error[:, 0] + np.einsum("pk,pk,k->p", error[:, 1:], weights, self._delta)
+        weights = np.exp((s.safety - distance[1:]) / s.sigma)
+        weights += 1.0
+        weights *= error[1:]
+        return s.rho * error[0] + self._delta.dot(weights)
 
     def at_zero(self) -> float:
-        """Λ_i(h = 0): where the agent stands."""
-        return float(self(np.zeros((1, self._dims)))[0])
+        """Λ_i(h = 0): where the agent stands (there a_ij is today's in either reading), on floats."""
+        t, literal = self.terms, self.settings.cost_literal
+        error = [math.dist(t.target.tolist(), t.p.tolist()) - t.d_target]
+        error += [d - t.d_agents for d in t.distance_now.tolist()]
+        if not literal:
+            error = [abs(e) for e in error]
+        weights = [self.settings.rho] + (t.delta * t.weight_now).tolist()
+        return math.fsum(w * e for w, e in zip(weights, error))
 
 
 def agent_cost(settings: CostSettings, own: AgentView, neighbours: list[AgentView], target: Vec3) -> AgentCost:
@@ -219,7 +230,7 @@ def clip_step(settings: CostSettings, h) -> Vec3:
     """h kept in the box (4.34) and shortened to ‖h‖_max, as a 3-vector (h_z = 0 in the plane)."""
     v = np.zeros(3)
     v[:settings.dims] = np.clip(np.asarray(h, dtype=float)[:settings.dims], settings.h_min, settings.h_max)
-    norm = float(np.linalg.norm(v))
+    norm = math.hypot(*v)
     if norm > settings.h_norm:
         v *= settings.h_norm / norm
     return (float(v[0]), float(v[1]), float(v[2]))

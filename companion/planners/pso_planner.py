@@ -21,8 +21,7 @@ import numpy as np
 
 from companion.params import Param, ParamSet
 from companion.planners.base import AgentView, Planner, Vec3
-from companion.planners.fleet_cost import FLEET_COST_PARAMS, CostSettings, agent_cost, clip_step
-from companion.planners.live_params import LiveParams
+from companion.planners.fleet_cost import FLEET_COST_PARAMS, CostSettings, agent_cost, clip_step, own_param_set
 from companion.pso import PsoSettings, minimize_box
 
 PSO_PARAMS = [
@@ -46,8 +45,8 @@ class PsoPlanner(Planner):
 
     def __init__(self, params):
         super().__init__(params)
-        self.live = LiveParams(PARAMS, params)  # a bad value is refused now, not at the first tick
-        self._derived_from: ParamSet | None = None
+        self._given = own_param_set(PARAMS, params)  # a bad value is refused now, not at the first tick
+        self._snapshot = None
         self.reset()
 
     def reset(self) -> None:
@@ -56,11 +55,14 @@ class PsoPlanner(Planner):
         self.last_cost = float("nan")  # Λ_i at the chosen h*, for telemetry (FRM_COST)
 
     def _settings(self) -> tuple[CostSettings, PsoSettings, int]:
-        """The current values (a live ParamSet may have changed over PARAM_SET since the last tick);
-        the settings are rebuilt only when one did."""
-        p = self.live.current()
-        if p is not self._derived_from:
-            self._derived_from = p
+        """The current values: a live ParamSet (the vehicle's) may have changed over PARAM_SET since
+        the last tick; the settings are rebuilt only when one did."""
+        given = self._given.values
+        live = self.params.values if isinstance(self.params, ParamSet) else given
+        snapshot = tuple(live.get(name, value) for name, value in given.items())
+        if snapshot != self._snapshot:
+            p = own_param_set(PARAMS, dict(zip(given, snapshot)))
+            self._snapshot = snapshot
             self._cached = (CostSettings.from_params(p),
                             PsoSettings(particles=p["PSO_PARTICLES"], iterations=p["PSO_ITERS"],
                                         inertia=p["PSO_W"], c1=p["PSO_C1"], c2=p["PSO_C2"], vmax=p["PSO_VMAX"]),

@@ -15,11 +15,11 @@ mean_between, mean_to_target (T,) and positions (T, n, 2), target (2,).
 
 from __future__ import annotations
 
+from pathlib import Path
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-
-from missions.plots import _save as save  # noqa: F401  (the one figure writer, as campaign_plots uses it)
 
 from missions.fleet_metrics import FormationGoal
 
@@ -75,3 +75,11 @@ def top_view_figure(runs: dict[str, list[dict]], goal: FormationGoal) -> Figure:
         ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
     return fig
+
+
+def save(fig: Figure, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=110)
+    return path

@@ -13,11 +13,11 @@ FigureCanvasAgg, as missions/plots.py).
 
 from __future__ import annotations
 
+from pathlib import Path
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-
-from missions.plots import _save as save, _sign_continuous  # noqa: F401  (save: the one figure writer)
 
 from companion.gesture import SEQ_WORDS
 
@@ -137,7 +137,8 @@ def loops_figure(log, b_theta: float) -> Figure:
     seq.legend(loc="upper left", fontsize=7, ncol=2)
     seq.set_ylabel(" / ".join(f"{i} {w.split(' ')[0]}" for i, w in enumerate(SEQ_WORDS)), fontsize=6)
     q = np.stack([log[k] for k in ("q_w", "q_x", "q_y", "q_z")], axis=1)
-    q = _sign_continuous(q)  # continuous sample to sample (double cover)
+    steps = np.sign(np.sum(q[1:] * q[:-1], axis=1))  # keep q continuous sample to sample (double cover)
+    q[1:] *= np.cumprod(np.where(steps == 0, 1.0, steps))[:, None]
     for i, name in enumerate(("q_0", "q_1", "q_2", "q_3")):
         quat.plot(t, q[:, i], lw=0.9, label=name)
     quat.set_ylabel("vehicle q")
@@ -145,3 +146,12 @@ def loops_figure(log, b_theta: float) -> Figure:
     quat.legend(loc="upper left", fontsize=7, ncol=4)
     fig.tight_layout()
     return fig
+
+
+def save(fig: Figure, path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=110)
+    return path
+

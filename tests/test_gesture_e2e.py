@@ -13,12 +13,13 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+import time
 
 import numpy as np
-from test_throw_e2e import Station as ThrowStation
 
 from companion.modes.gesture import GESTURE_MAIN
 from firmware_bridge.frames import quat_from_ned
+from missions.gcs_client import GcsClient
 from missions.gesture_metrics import count_loops
 from missions.launcher import Launch, free_udp_port
 from vocabulary import px4_modes
@@ -29,8 +30,22 @@ SCRIPT = ("rest for 1; double_tap; rest for 1; tilt right 30 for 2; rest for 1.5
           "double_tap; up_down_up; rest for 3")
 
 
-class Station(ThrowStation):
-    """The THROW test's ground station (every message kept, waits, STATUSTEXT), reading values too."""
+class Station(GcsClient):
+    """The product's ground station, keeping every message it hears."""
+
+    def __init__(self, port: int):
+        super().__init__(f"udpin:127.0.0.1:{port}", sysid=1, timeout=20.0)
+        self.received = []
+        self._on_message = lambda msg, now: self.received.append(msg)
+
+    def wait_until(self, done, seconds: float, what: str) -> None:
+        for _ in self._pump(time.monotonic() + seconds):
+            if done():
+                return
+        raise AssertionError(f"{what}: not within {seconds} s; the vehicle said {self.state.statustexts[-6:]}")
+
+    def said(self, words: str) -> bool:
+        return any(words in text for text in self.state.statustexts)
 
     def named(self, name: str) -> list:
         return [m.value for m in self.received if m.get_type().startswith("NAMED_VALUE") and m.name == name]

@@ -3,6 +3,7 @@
     contacts = Contacts()
     contacts.heard(t, sysid, p=(x, y, z), v=(vx, vy, vz))   # a position report, local thesis frame
     contacts.heard(t, sysid, kind=MAV_TYPE, status=MAV_STATE)  # a HEARTBEAT: what it is, how it is
+    contacts.heard(t, sysid, p=..., v=..., follow=True)        # a FOLLOW_TARGET: a target to follow
     contacts.expire(t, max_age)                              # the planner loop, LOOP_PLAN_HZ
     contacts.get(200).p, contacts.fresh(t, 1.0)
 
@@ -35,6 +36,7 @@ class Contact:
     v: Vec3 | None = None  # m/s
     t: float | None = None  # flight clock of the last position report
     status: int | None = None  # MAV_STATE from its HEARTBEAT's system_status (5 CRITICAL, 6 EMERGENCY, ...)
+    follow: bool = False  # it sent FOLLOW_TARGET (a ground station's follow-me): a target to follow
 
     def position_at(self, t: float) -> Vec3 | None:
         """The last position carried forward with its velocity to flight time t."""
@@ -51,7 +53,7 @@ class Contacts:
         self.known: dict[int, Contact] = {}
 
     def heard(self, t: float, sysid: int, kind: int | None = None, p: Vec3 | None = None,
-              v: Vec3 | None = None, status: int | None = None) -> Contact:
+              v: Vec3 | None = None, status: int | None = None, follow: bool = False) -> Contact:
         contact = self.known.get(sysid)
         if contact is None:
             contact = self.known[sysid] = Contact(sysid)
@@ -59,6 +61,8 @@ class Contacts:
             contact.kind = kind
         if status is not None:
             contact.status = status
+        if follow:
+            contact.follow = True
         if p is not None:
             contact.p, contact.v, contact.t = p, v, t
         return contact

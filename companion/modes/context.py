@@ -5,6 +5,7 @@
     ctx.t, ctx.now, ctx.state             flight clock, link clock, the last estimate (VehicleState)
     ctx.sysid                             the vehicle's MAVLink system id (the server's, or the runner's)
     ctx.health, ctx.contacts, ctx.frame   sensor/link health, the systems heard, the local frame
+    ctx.target.update(t, ctx.contacts)    the tracked ground target's estimate (companion/target_estimate.py)
     ctx.home, ctx.in_air, ctx.mission     home (local, m), flying or not, the stored mission
     ctx.roi                               region of interest (local point) or None: DO_SET_ROI_LOCATION
     ctx.follower, ctx.yaw                 the setpoint shapers (companion/setpoints.py)
@@ -37,6 +38,7 @@ from companion.mission import Mission
 from companion.params import Param
 from companion.reference import yaw_quaternion
 from companion.reports import RESULT_DENIED, CommandResult, Event, Severity
+from companion.target_estimate import TargetTracker
 from companion.quat import heading
 from companion.setpoints import PointFollower, YawFollower
 
@@ -72,6 +74,7 @@ class ModeContext:
         self.state: VehicleState | None = None
         self.health = Health()
         self.contacts = Contacts()  # targets and peers heard on the MAVLink links
+        self.target = TargetTracker(params)  # the ground target's filter: a tracking mode updates it
         self.frame = LocalFrame(params)
         self.mission = Mission(self)
         self.follower = PointFollower()

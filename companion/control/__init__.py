@@ -18,6 +18,7 @@ _REGISTRY = {
     "px4_cascade": "companion.control.px4_cascade:Px4Cascade",
     "geometric": "companion.control.geometric:Geometric",
     "formation_pd": "companion.control.formation_pd:FormationPd",  # the fleet's (4.28)-(4.29), §4.2
+    "hopf_track": "companion.control.hopf_track:HopfTrack",  # the Hopf tracking law (5.9)-(5.10), §5.1
 }
 
 CONTROLLER_NAMES = tuple(_REGISTRY)

@@ -9,6 +9,7 @@ from companion.modes.formation import Formation
 from companion.modes.gesture import Gesture
 from companion.modes.guided import Guided
 from companion.modes.hold import Hold
+from companion.modes.hopf_track import HopfTrack
 from companion.modes.idle import Disarmed, GroundIdle
 from companion.modes.land import Land
 from companion.modes.mission import MissionMode
@@ -33,4 +34,5 @@ MODES = (
     Throw,
     Gesture,
     Formation,
+    HopfTrack,
 )

@@ -64,6 +64,7 @@ from companion.reports import (  # noqa: E402
 from companion.quat import euler_zyx, heading  # noqa: E402
 from companion.vehicle import Vehicle  # noqa: E402
 from vocabulary import mavlink_extra, px4_modes  # noqa: E402
+from firmware_bridge.base import ContactReport  # noqa: E402
 from firmware_bridge.frames import quat_from_ned, quat_to_ned, vec_from_ned, vec_to_ned  # noqa: E402
 from vocabulary.connections import Connection, ConnectionStringError  # noqa: E402
 from vocabulary.connections import parse_connection as _parse_connection  # noqa: E402
@@ -71,6 +72,7 @@ from vocabulary.connections import parse_connection as _parse_connection  # noqa
 log = logging.getLogger("quatstack.mavlink")
 
 ARM_FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: force
+FOLLOW_POS, FOLLOW_VEL = 1, 2  # FOLLOW_TARGET.est_capabilities bits: position, velocity valid
 
 
 def mode_tables(vehicle: Vehicle) -> tuple[dict, dict]:
@@ -1055,6 +1057,16 @@ class MavlinkServer:
             return
         self.vehicle.set_position_target(self.now(), p, v, a, yaw, yaw_rate)
 
+    def _on_follow_target(self, link, peer, msg) -> None:
+        """A ground station's follow-me (its tablet's or a tracker's position): a position report of
+        its sender, which the tracking modes follow (TGT_SYSID 0). Without a position it says nothing."""
+        caps = msg.est_capabilities
+        if not caps & FOLLOW_POS or not all(math.isfinite(c) for c in (msg.lat, msg.lon, msg.alt)):
+            return
+        v = vec_from_ned(tuple(msg.vel)) if caps & FOLLOW_VEL and all(math.isfinite(c) for c in msg.vel) else None
+        self.vehicle.hear(self.vehicle.t, ContactReport(msg.get_srcSystem(), lat=msg.lat * 1e-7, lon=msg.lon * 1e-7,
+                                                        alt=msg.alt, v=v, follow=True))
+
     def _on_manual_control(self, link, peer, msg) -> None:
         """A joystick (QGC, MAVProxy): the input stream "manual_control" for the modes that read it."""
         if msg.target != self.sysid:
@@ -1421,6 +1433,7 @@ _HANDLERS = {
     "SET_ATTITUDE_TARGET": MavlinkServer._on_set_attitude_target,
     "SET_GPS_GLOBAL_ORIGIN": MavlinkServer._on_set_gps_global_origin,
     "MANUAL_CONTROL": MavlinkServer._on_manual_control,
+    "FOLLOW_TARGET": MavlinkServer._on_follow_target,
     "PARAM_REQUEST_LIST": MavlinkServer._on_param_request_list,
     "PARAM_REQUEST_READ": MavlinkServer._on_param_request_read,
     "PARAM_SET": MavlinkServer._on_param_set,

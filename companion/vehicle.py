@@ -234,7 +234,7 @@ class Vehicle:
             p = self.frame.local_point(report.lat, report.lon, report.alt)
         if p is not None or report.kind is not None:
             self.contacts.heard(t, report.sysid, kind=report.kind, p=p, v=report.v if p is not None else None,
-                                status=report.status)
+                                status=report.status, follow=report.follow and p is not None)
 
     def feed(self, stream: str, now: float, sample) -> None:
         """A sample of an input stream (link clock): kept for the modes, and handed to the active

@@ -66,8 +66,8 @@ class BatteryReport:
 @dataclass(slots=True)
 class ContactReport:
     """What another MAVLink system said about itself: its type and state (HEARTBEAT type and
-    system_status, MAV_STATE) or its position (GLOBAL_POSITION_INT: deg, deg, m AMSL; velocity m/s
-    in the thesis frame: north, west, up)."""
+    system_status, MAV_STATE) or its position (GLOBAL_POSITION_INT or FOLLOW_TARGET: deg, deg, m AMSL;
+    velocity m/s in the thesis frame: north, west, up)."""
     sysid: int
     kind: int | None = None
     lat: float | None = None
@@ -75,6 +75,7 @@ class ContactReport:
     alt: float | None = None
     v: Vec3 | None = None
     status: int | None = None  # HEARTBEAT.system_status (MAV_STATE: 5 critical, 6 emergency)
+    follow: bool = False  # from FOLLOW_TARGET: a ground station's follow-me, a target to follow
 
 
 @dataclass(slots=True)

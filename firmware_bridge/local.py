@@ -76,8 +76,10 @@ class LocalSim:
         for j, target in enumerate(targets):
             if beat:
                 self._target_reports.append(ContactReport(TARGET_SYSID + j, kind=MAV_TYPE_GROUND_ROVER))
-            lat, lon, alt = local_to_geodetic(target.p, self.origin)
-            self._target_reports.append(ContactReport(TARGET_SYSID + j, lat=lat, lon=lon, alt=alt, v=tuple(target.v)))
+            report = target.report(t)  # noisy, or None in a dropout (sitl/targets.py)
+            if report is not None:
+                lat, lon, alt = local_to_geodetic(report[0], self.origin)
+                self._target_reports.append(ContactReport(TARGET_SYSID + j, lat=lat, lon=lon, alt=alt, v=tuple(report[1])))
         return self._target_reports
 
 

@@ -905,18 +905,22 @@ class HilServer:
         ms = int(round(t * 1000.0)) & 0xFFFFFFFF
         out = []
         for j, target in enumerate(targets):
-            x, y, z = _frd(target.p)
-            vx, vy, vz = _frd(target.v)
-            lat, lon, alt = local_to_geodetic(target.p, self.origin)
-            hdg = int(round(math.degrees(-target.heading) % 360.0 * 100.0)) % 36000
             messages = []
             if beat:
                 messages.append((codec.HEARTBEAT, (MAV_TYPE_GROUND_ROVER, MAV_AUTOPILOT_GENERIC, 0, 0, MAV_STATE_ACTIVE, 3)))
-            messages.append((codec.GLOBAL_POSITION_INT, (ms, _deg_e7(lat), _deg_e7(lon), _i32(alt * 1000.0),
-                                                     _i32(target.p[2] * 1000.0), _i16(vx * 100.0),
-                                                     _i16(vy * 100.0), _i16(vz * 100.0), hdg)))
-            messages.append((codec.LOCAL_POSITION_NED, (ms, x, y, z, vx, vy, vz)))
-            out.append((j, messages))
+            report = target.report(t)  # noisy, or None in a dropout (sitl/targets.py)
+            if report is not None:
+                p, v = report
+                x, y, z = _frd(p)
+                vx, vy, vz = _frd(v)
+                lat, lon, alt = local_to_geodetic(p, self.origin)
+                hdg = int(round(math.degrees(-target.heading) % 360.0 * 100.0)) % 36000
+                messages.append((codec.GLOBAL_POSITION_INT, (ms, _deg_e7(lat), _deg_e7(lon), _i32(alt * 1000.0),
+                                                         _i32(p[2] * 1000.0), _i16(vx * 100.0),
+                                                         _i16(vy * 100.0), _i16(vz * 100.0), hdg)))
+                messages.append((codec.LOCAL_POSITION_NED, (ms, x, y, z, vx, vy, vz)))
+            if messages:
+                out.append((j, messages))
         return out
 
     # --- messages in -----------------------------------------------------------------------------

@@ -167,6 +167,10 @@ SCENARIO_SCHEMA = {
         "velocities": Field(("rows", 3), default=(), doc="[[t, vx, vy], ...] piecewise-constant"),
         "joystick_speed": Field(float, default=1.0, unit="m/s", min=0.0,
                                 doc="speed at full stick when a GCS drives it with MANUAL_CONTROL"),
+        "report_noise": Field(float, default=0.0, unit="m", min=0.0,
+                              doc="uniform ± noise on each horizontal axis of the position it reports (seeded)"),
+        "report_dropouts": Field(("rows", 2), default=(), unit="s",
+                                 doc="[[t0, t1], ...]: no position reports from t0 to t1"),
     }), doc="ground targets (UGVs)"),
 }
 
@@ -310,7 +314,8 @@ def build_world(spec: WorldSpec) -> World:
             vehicle.body.spin_up(v.airframe.hover_command)
     world.impulses = [Impulse(**i) for i in spec.impulses]
     world.shoves = [Shove(**s) for s in spec.shoves]
-    for t in spec.targets:
+    for j, t in enumerate(spec.targets):
         world.add_target(GroundTarget(t["name"], t["position"], t["waypoints"], t["speed"], t["loop"],
-                                      t["start"], t["timed"], t["velocities"], t["joystick_speed"]))
+                                      t["start"], t["timed"], t["velocities"], t["joystick_speed"],
+                                      t["report_noise"], t["report_dropouts"], seed=world.target_seed(j)))
     return world

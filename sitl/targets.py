@@ -8,17 +8,25 @@ and a joystick over any of them: `drive(x, y)` with MANUAL_CONTROL's stick value
 x forward = north, y right = east, as a GCS map shows them) moves it at `joystick_speed` m/s per
 full stick, the script suspended while a stick is held; `release()` stops it and the script
 resumes from where the target is (a `timed` script jumps back onto its path).
+
+What it says of itself (`report(t)`, the GLOBAL_POSITION_INT the simulator sends for it) may be
+noisier than where it is: `report_noise` m adds a uniform ±noise to each horizontal axis of the
+reported position (drawn once per report, the same for every listener; seeded), and in each of
+`report_dropouts` [[t0, t1], ...] it sends no position at all (its HEARTBEAT goes on). The world and
+the flight logs keep the truth (`p`, `v`); the reported velocity is the true one.
 """
 
 from __future__ import annotations
 
 import bisect
 import math
+import random
 
 
 class GroundTarget:
     def __init__(self, name: str = "ugv", position=(0.0, 0.0), waypoints=(), speed: float = 0.0,
-                 loop: bool = False, start: float = 0.0, timed=(), velocities=(), joystick_speed: float = 1.0):
+                 loop: bool = False, start: float = 0.0, timed=(), velocities=(), joystick_speed: float = 1.0,
+                 report_noise: float = 0.0, report_dropouts=(), seed: int = 0):
         self.name = name
         self.p = (float(position[0]), float(position[1]), 0.0)
         self.v = (0.0, 0.0, 0.0)
@@ -30,6 +38,9 @@ class GroundTarget:
         self._wp = 0
         self.joystick_speed = float(joystick_speed)  # m/s at full stick
         self.stick: tuple[float, float] | None = None  # (vx, vy) m/s, thesis frame, while driven
+        self.report_noise = float(report_noise)  # m, uniform ± per horizontal axis of a report
+        self.report_dropouts = [(float(t0), float(t1)) for t0, t1 in report_dropouts]  # s: no position sent
+        self._rng = random.Random(seed)
 
     def drive(self, x: float, y: float) -> None:
         """A joystick's stick (MANUAL_CONTROL x, y: -1000..1000, forward = north, right = east)."""
@@ -38,6 +49,16 @@ class GroundTarget:
 
     def release(self) -> None:
         self.stick = None
+
+    def report(self, t: float):
+        """(position, velocity) the target reports at t, thesis frame; None in a dropout."""
+        if any(t0 <= t < t1 for t0, t1 in self.report_dropouts):
+            return None
+        x, y, z = self.p
+        noise = self.report_noise
+        if noise > 0.0:
+            x, y = x + self._rng.uniform(-noise, noise), y + self._rng.uniform(-noise, noise)
+        return (x, y, z), self.v
 
     def step(self, t: float, dt: float) -> None:
         """Advance from t to t + dt."""

@@ -89,6 +89,10 @@ class World:
         """Independent, reproducible stream per (vehicle, sensor)."""
         return hash((self.seed, vehicle_index, sensor)) & 0xFFFFFFFF
 
+    def target_seed(self, target_index: int) -> int:
+        """Independent, reproducible stream for ground target j's report noise."""
+        return hash((self.seed, -1 - target_index, 0)) & 0xFFFFFFFF
+
     def add_vehicle(self, airframe: Airframe, state: RigidState | None = None, name: str = "",
                     imu: dict | None = None, mocap: dict | None = None, gps: dict | None = None,
                     baro: dict | None = None, battery: dict | None = None, hand: Hand | None = None) -> SimVehicle:

@@ -93,3 +93,57 @@ def test_barometer_pressure_falls_with_height():
     assert low.pressure == pytest.approx(1013.25)
     assert low.pressure - high.pressure == pytest.approx(12.0, rel=0.05)  # ~12 hPa per 100 m
     assert pressure_at(0.0) > pressure_at(1000.0)
+
+
+def noisy_world(noise=0.5, dropouts=((1.0, 2.0),), seed=3):
+    from sitl.scenario import build_world, world_from_dict
+    return build_world(world_from_dict({"seed": seed, "vehicles": [{}], "targets": [{
+        "waypoints": [[20.0, 0.0]], "speed": 1.0, "report_noise": noise,
+        "report_dropouts": [list(d) for d in dropouts]}]}, "noisy"))
+
+
+def heard_reports(world, seconds=3.0):
+    """(t, truth, ContactReports) at every control tick of the in-process bridge's broadcast."""
+    from firmware_bridge.local import LocalSim
+    sim = LocalSim(world, 250.0)
+    out = []
+    while world.t < seconds:
+        out.append((world.t, world.targets[0].p, sim.target_reports(world.t)))
+        sim.step()
+    return out
+
+
+def test_target_reports_carry_seeded_uniform_noise_and_dropouts_while_the_world_keeps_the_truth():
+    from vocabulary.geodesy import geodetic_to_local
+    rows = heard_reports(noisy_world())
+    errors, beats_in_gap = [], 0
+    for t, truth, reports in rows:
+        for r in reports:
+            if r.lat is None:
+                beats_in_gap += 1.0 <= t < 2.0
+                continue
+            assert not 1.0 <= t < 2.0, "a position report in the dropout"
+            p = geodetic_to_local(r.lat, r.lon, r.alt, (0.0, 0.0, 0.0))
+            errors += [p[0] - truth[0], p[1] - truth[1]]
+            assert t == 0.0 or r.v == pytest.approx((1.0, 0.0, 0.0), abs=1e-9)  # the true velocity
+    assert len(errors) == 2 * 20  # 10 Hz over the 2 s outside the dropout
+    assert max(map(abs, errors)) <= 0.5 + 1e-6 and math.sqrt(sum(e * e for e in errors) / len(errors)) > 0.2
+    assert beats_in_gap == 1  # its HEARTBEAT (1 Hz) goes on
+    clean = noisy_world(noise=0.0, dropouts=())
+    clean.run(3.0)
+    world = noisy_world()
+    world.run(3.0)
+    assert world.targets[0].p == clean.targets[0].p  # the noise is in the reports only
+    again = [[(r.lat, r.lon) for r in reports] for _, _, reports in heard_reports(noisy_world())]
+    assert again == [[(r.lat, r.lon) for r in reports] for _, _, reports in rows]  # seeded
+    other = [[(r.lat, r.lon) for r in reports] for _, _, reports in heard_reports(noisy_world(seed=4))]
+    assert other != again
+
+
+def test_the_hil_servers_target_messages_skip_positions_in_a_dropout():
+    from sitl.hil_server import HilServer
+    from vocabulary import mavlink_codec as codec
+    server = HilServer(noisy_world(), base_port=0)
+    sent = {t: [m.id for _, messages in server._target_messages(t) for m, _ in messages] for t in (0.0, 1.1, 1.5, 2.5)}
+    pos, local, beat = codec.GLOBAL_POSITION_INT.id, codec.LOCAL_POSITION_NED.id, codec.HEARTBEAT.id
+    assert sent == {0.0: [beat, pos, local], 1.1: [beat], 1.5: [], 2.5: [beat, pos, local]}

@@ -20,6 +20,10 @@ keeps what each answered).
 A fleet of FORMATION vehicles also gets the fleet metrics of missions/fleet_metrics.py, the same for
 every vehicle under `fleet` (around the first ground target, from the time all of them plan).
 
+A scenario with ground targets logs the first one's true position and velocity beside every
+vehicle's (columns tgt_p_x .. tgt_v_z); a vehicle flown in HOPF_TRACK also gets the Hopf metrics of
+missions/track_metrics.py under `hopf` (docs/TRACKING.md "HOPF_TRACK").
+
 A vehicle thrown by a simulated hand also gets the toss metrics of missions/toss_metrics.py
 (docs/TOSS.md).
 
@@ -57,6 +61,7 @@ from missions.fleet_metrics import fleet_metrics, fleet_series, formation_goal, 
 from missions.metrics import flight_metrics
 from missions.peer_channel import PeerChannel, own_reports
 from missions.toss_metrics import toss_metrics
+from missions.track_metrics import TARGET_COLUMNS, hopf_metrics
 from missions.scenario import Scenario, VehicleSpec
 from sitl.airframe import Airframe
 from sitl.body import G, RigidState
@@ -200,10 +205,13 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
     stopped = None
     fleet = [i for i, spec in enumerate(scenario.vehicles) if spec.mode == "FORMATION"]
     target_track = []  # the first ground target, where a formation flies around it
+    target_truth = []  # the first ground target's true position and velocity, logged as tgt_* columns
     for tick in range(ticks + 1):
         t = world.t
         if len(fleet) > 1 and world.targets:
             target_track.append(world.targets[0].p)
+        if world.targets:
+            target_truth.append((*world.targets[0].p, *world.targets[0].v))
         if on_tick is not None:
             on_tick(t, pilots)
         for i, (vehicle, pilot) in enumerate(zip(world.vehicles, pilots)):
@@ -230,6 +238,8 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
             log[f"u_{i}"] = np.array([row[len(COLUMNS) + i] for row in pilot.rows], dtype=float)
         for j, name in enumerate(pilot.telemetry_names):  # the modes' telemetry (companion/modes/base.py)
             log[f"tm_{name}"] = np.array([row[len(COLUMNS) + n_motors + j] for row in pilot.rows], dtype=float)
+        for j, name in enumerate(TARGET_COLUMNS):  # the ground target's truth, tick by tick
+            log[name] = np.array([row[j] for row in target_truth[:len(pilot.rows)]], dtype=float)
         log["err"] = np.sqrt((log["p_x"] - log["ref_p_x"]) ** 2 + (log["p_y"] - log["ref_p_y"]) ** 2
                              + (log["p_z"] - log["ref_p_z"]) ** 2)
         logs[vehicle.name] = log
@@ -239,6 +249,8 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
         m["estimator"] = pilot.onboard.estimator_name
         m["airframe"] = vehicle.airframe.name
         m["onboard_us_per_step"] = 1e6 * pilot.compute_time / max(pilot.ticks, 1)  # the whole onboard tick
+        if pilot.spec.mode == "HOPF_TRACK" and target_truth:
+            m["hopf"] = hopf_metrics(log, pilot.vehicle.params.values, pilot.command_results)
         if is_thrown(pilot.spec):
             # a thrown vehicle's crash is the toss's: contact tilted or sinking fast after the release
             m.update(toss_metrics(log, vehicle.events, vehicle.airframe, _throw_timeline(pilot)))

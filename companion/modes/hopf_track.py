@@ -8,8 +8,9 @@ Kalman estimate of what the vehicle hears, updated in the planner loop and predi
 
 Stages (HOPF_STAGE, a STATUSTEXT "Hopf: ..." each):
     0 approach  fly to HOPF_Z0 above the landing point (the experiment's hover 0.5 m above the UGV)
-                until within HOPF_JOIN horizontally; the generator then starts from the vehicle's
-                measured offset (docs/thesis.md S8 item 5)
+                until within HOPF_JOIN of that point and slower than HOPF_JOIN_V relative to the
+                target; the generator then starts from the vehicle's measured offset (docs/thesis.md
+                S8 item 5)
     1 circle    lifting and circling (t < T_F1): the limit cycle of radius sqrt(HOPF_MU) at HOPF_H
     2 centre    centred above the target at altitude (T_F1 <= t < T_F2)
     3 land      descending onto the landing point (t >= T_F2); near it the reference sinks below it
@@ -49,8 +50,10 @@ STAGE_TEXT = {STAGE_APPROACH: "approaching the target", STAGE_CIRCLE: "lifting a
 MODE_PARAMS = [
     Param("HOPF_Z0", 0.5, "m", "Hopf: height above the landing point the approach hovers at before the "
           "generator starts (the experiment's 50 cm)", min=0.1, max=50.0, thesis="§5.1.5"),
-    Param("HOPF_JOIN", 0.3, "m", "Hopf: the generator starts once the vehicle is this close to the target "
-          "horizontally (and at HOPF_Z0)", min=0.02, max=1.0),
+    Param("HOPF_JOIN", 0.15, "m", "Hopf: the generator starts once the vehicle is this close to the point "
+          "HOPF_Z0 above the landing point", min=0.02, max=1.0),
+    Param("HOPF_JOIN_V", 0.2, "m/s", "Hopf: ... and moves slower than this relative to the target (stabilised "
+          "above it, as the experiment's start)", min=0.02, max=2.0),
     Param("HOPF_DECK_Z", 0.0, "m", "Hopf: the landing point above the target's reported position (a UGV's deck "
           "top; 0: where it reports)", min=0.0, max=5.0),
     Param("HOPF_TD_DZ", 0.3, "m", "Hopf: landing, the reference stays this high above the landing point until "
@@ -196,8 +199,12 @@ class HopfTrack(Mode):
         prm = ctx.params
         point = (p_g[0], p_g[1], p_g[2] + prm["HOPF_Z0"])
         ref = ctx.track(t, point, yaw=0.0)
-        near = self.values["HOPF_R"] <= prm["HOPF_JOIN"] and abs(state.p[2] - point[2]) <= prm["NAV_ACC_RAD_Z"]
-        if near:
+        # no acceleration feed-forward: the follower's acceleration is bang-bang about a target point that
+        # jitters with the estimate (report noise), and fed forward it shakes the attitude into saturation
+        ref.a = (0.0, 0.0, 0.0)
+        gap = math.dist(state.p, point)
+        slip = math.dist(state.v, v_g)
+        if gap <= prm["HOPF_JOIN"] and slip <= prm["HOPF_JOIN_V"]:
             self.generator.start(t, tuple(state.p), tuple(state.v), p_g, v_g)
             self._to_stage(STAGE_CIRCLE, t)
         return ref

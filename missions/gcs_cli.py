@@ -26,6 +26,7 @@ from vocabulary.connections import GRAMMAR as CONNECTION_GRAMMAR
 # this repeats missions.gcs_client's (a test checks that they agree)
 DEFAULT_CONNECTION = "udpin:0.0.0.0:14550"
 MAV_CMD_USER_1 = 31010  # GESTURE's loops (companion/modes/gesture.py; a test checks they agree)
+MAV_CMD_USER_4, MAV_CMD_USER_5 = 31013, 31014  # HOPF_TRACK's centre and land (companion/modes/hopf_track.py)
 MAVSDK_COMMANDS = ("upload", "download", "clear", "start", "arm", "disarm", "mode", "monitor")
 
 GCS_EPILOG = f"""\
@@ -131,6 +132,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                                    "began; it refuses (with its reason) when not in GESTURE, not flying, still "
                                    "climbing or already looping.")
     p.add_argument("count", type=int, choices=(1, 2, 3), metavar="N", help="number of loops: 1, 2 or 3")
+
+    p = sub.add_parser("hopf", help="HOPF_TRACK's stages: centre over the target, or land on it "
+                       "(MAV_CMD_USER_4 / MAV_CMD_USER_5)",
+                       description="Ask a vehicle circling a ground vehicle in HOPF_TRACK (docs/TRACKING.md) for its "
+                                   "next stage, which begins 10 s (HOPF_DELAY) later: `centre` puts it over the "
+                                   "target at altitude (MAV_CMD_USER_4); `land` lands it on the target "
+                                   "(MAV_CMD_USER_5): straight from the circle (the two-stage ending, param1 = 0), "
+                                   "after a centre vertically, or with --three-stage centring first (param1 = 1). "
+                                   "The vehicle refuses (with its reason) when not in HOPF_TRACK or out of order.")
+    p.add_argument("action", choices=("centre", "land"), metavar="ACTION", help="centre or land")
+    p.add_argument("--three-stage", action="store_true",
+                   help="land: centre first, then land 10 s after that (param1 = 1)")
 
     p = sub.add_parser("mode", help="switch flight mode (MAV_CMD_DO_SET_MODE, PX4 custom modes)",
                        description="Switch the flight mode with MAV_CMD_DO_SET_MODE (param1 = custom mode "
@@ -253,6 +266,13 @@ def _run_pymavlink(args, mission) -> int:
         elif command == "loops":
             gcs.command(MAV_CMD_USER_1, (args.count,), name="USER_1 (GESTURE loops)")
             _say(f"{args.count} loop{'s' if args.count > 1 else ''} accepted")
+        elif command == "hopf":
+            if args.action == "centre":
+                gcs.command(MAV_CMD_USER_4, (), name="USER_4 (HOPF_TRACK centre)")
+                _say("centre accepted")
+            else:
+                gcs.command(MAV_CMD_USER_5, (1.0 if args.three_stage else 0.0,), name="USER_5 (HOPF_TRACK land)")
+                _say("three-stage land accepted" if args.three_stage else "land accepted")
         elif command == "mode":
             name, confirmed = gcs.set_mode(args.name)
             _say(f"mode {name}" + (" (HEARTBEAT confirms)" if confirmed else

@@ -343,13 +343,14 @@ def _control_tick(pilot: Pilot, clock, peer_reports=()) -> None:
     pilot.bridge.hold(commands, pilot.vehicle.armed)
     onboard = pilot.onboard
     out, ref, state, truth = onboard.last_output, onboard.last_reference, onboard.last_state, frame.truth
-    body = pilot.bridge.sim.world.vehicles[pilot.bridge.index].body
+    world = pilot.bridge.sim.world
+    in_contact = world.in_contact(world.vehicles[pilot.bridge.index])  # the ground, or a target's deck
     # motors off (no reference): the reference and output columns are NaN
     ref_part = (*ref.p, *ref.v, *ref.a) if ref is not None else _NAN9
     out_q, out_rest = (out.q_d, (out.thrust, *out.torque, *out.force)) if out is not None else (_NAN4, _NAN7)
     pilot.rows.append((frame.t, *truth.p, *truth.v, *truth.q, *truth.w, *ref_part, *out_q,
                        *state.p, *state.v, *state.q, *out_rest,
-                       float(onboard.mixer.saturated), float(body.in_contact), *commands,
+                       float(onboard.mixer.saturated), float(in_contact), *commands,
                        *_telemetry(pilot)))
 
 

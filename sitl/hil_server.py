@@ -647,7 +647,7 @@ class HilServer:
             vehicle = self.world.vehicles[i]
             s = vehicle.body.state
             self._rows[i].append((self.world.t, *s.p, *s.v, *s.q, *s.w, *vehicle.commands,
-                                  float(self._armed[i]), float(vehicle.body.in_contact)))
+                                  float(self._armed[i]), float(self.world.in_contact(vehicle))))
 
     def _fast_path_holds(self) -> bool:
         """Plain lockstep at a tick: no stop, no pacing, every connected stack locked or booting,

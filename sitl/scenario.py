@@ -171,6 +171,9 @@ SCENARIO_SCHEMA = {
                               doc="uniform ± noise on each horizontal axis of the position it reports (seeded)"),
         "report_dropouts": Field(("rows", 2), default=(), unit="s",
                                  doc="[[t0, t1], ...]: no position reports from t0 to t1"),
+        "deck_height": Field(float, default=0.0, unit="m", min=0.0,
+                             doc="its top is a landing deck this high (0: none)"),
+        "deck_radius": Field(float, default=0.0, unit="m", min=0.0, doc="the landing deck's radius"),
     }), doc="ground targets (UGVs)"),
 }
 
@@ -317,5 +320,6 @@ def build_world(spec: WorldSpec) -> World:
     for j, t in enumerate(spec.targets):
         world.add_target(GroundTarget(t["name"], t["position"], t["waypoints"], t["speed"], t["loop"],
                                       t["start"], t["timed"], t["velocities"], t["joystick_speed"],
-                                      t["report_noise"], t["report_dropouts"], seed=world.target_seed(j)))
+                                      t["report_noise"], t["report_dropouts"], seed=world.target_seed(j),
+                                      deck_height=t["deck_height"], deck_radius=t["deck_radius"]))
     return world

@@ -14,6 +14,8 @@ noisier than where it is: `report_noise` m adds a uniform ±noise to each horizo
 reported position (drawn once per report, the same for every listener; seeded), and in each of
 `report_dropouts` [[t0, t1], ...] it sends no position at all (its HEARTBEAT goes on). The world and
 the flight logs keep the truth (`p`, `v`); the reported velocity is the true one.
+
+With `deck_height` > 0 its top is a landing deck of `deck_radius` (sitl/deck.py, the world applies it).
 """
 
 from __future__ import annotations
@@ -26,7 +28,8 @@ import random
 class GroundTarget:
     def __init__(self, name: str = "ugv", position=(0.0, 0.0), waypoints=(), speed: float = 0.0,
                  loop: bool = False, start: float = 0.0, timed=(), velocities=(), joystick_speed: float = 1.0,
-                 report_noise: float = 0.0, report_dropouts=(), seed: int = 0):
+                 report_noise: float = 0.0, report_dropouts=(), seed: int = 0, deck_height: float = 0.0,
+                 deck_radius: float = 0.0):
         self.name = name
         self.p = (float(position[0]), float(position[1]), 0.0)
         self.v = (0.0, 0.0, 0.0)
@@ -41,6 +44,8 @@ class GroundTarget:
         self.report_noise = float(report_noise)  # m, uniform ± per horizontal axis of a report
         self.report_dropouts = [(float(t0), float(t1)) for t0, t1 in report_dropouts]  # s: no position sent
         self._rng = random.Random(seed)
+        self.deck_height = float(deck_height)  # m: its top, a landing deck (sitl/deck.py); 0: none
+        self.deck_radius = float(deck_radius)  # m
 
     def drive(self, x: float, y: float) -> None:
         """A joystick's stick (MANUAL_CONTROL x, y: -1000..1000, forward = north, right = east)."""

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from sitl.airframe import Airframe
 from sitl.battery import Battery
 from sitl.body import RigidState
+from sitl.deck import DeckContact
 from sitl.disturbances import Impulse, Shove, Wind
 from sitl.hand import Hand, HeldBody
 from sitl.quadrotor import Quadrotor
@@ -61,7 +62,9 @@ class SimVehicle:
     events: list = field(default_factory=list)  # (t, "touchdown" | "liftoff" | "release")
     hand: Hand | None = None  # holds the vehicle (body is then a HeldBody) until it lets go
     armed_at: float | None = None  # world time at which the flight stack armed; None: disarmed
-    was_in_contact: bool = False
+    was_in_contact: bool = False  # ground or deck, as the touchdown / lift-off events last said
+    deck: DeckContact | None = None  # its contact with the ground targets' decks (worlds with decks)
+    on_deck: int | None = None  # the target whose deck it stood on in the last step
     _change_since: float | None = None  # when the contact state started to differ
 
     def set_armed(self, armed: bool, t: float) -> None:
@@ -84,6 +87,7 @@ class World:
         self.wind = wind or Wind()
         self.impulses: list[Impulse] = []
         self.shoves: list[Shove] = []
+        self.decks: list[GroundTarget] = []  # the targets with a landing deck
 
     def sensor_seed(self, vehicle_index: int, sensor: int) -> int:
         """Independent, reproducible stream per (vehicle, sensor)."""
@@ -117,13 +121,20 @@ class World:
 
     def add_target(self, target: GroundTarget) -> GroundTarget:
         self.targets.append(target)
+        if target.deck_height > 0.0:
+            self.decks.append(target)
         return target
+
+    def in_contact(self, vehicle: SimVehicle) -> bool:
+        """On the ground or on a target's deck."""
+        return vehicle.body.in_contact or vehicle.on_deck is not None
 
     def step(self) -> None:
         t, dt = self.t, self.dt
         wind = self.wind.step(t, dt)
+        decks = self._deck_states()
         for i, vehicle in enumerate(self.vehicles):
-            self._step_vehicle(i, vehicle, t, dt, wind)
+            self._step_vehicle(i, vehicle, t, dt, wind, decks)
         for target in self.targets:
             target.step(t, dt)
         self.steps += 1
@@ -132,37 +143,51 @@ class World:
     # Vehicle by vehicle: n steps of one vehicle, then of the next (the HIL server integrates each
     # vehicle as soon as its flight stack answers).  The vehicles do not interact and the wind
     # does not depend on them, so begin_steps(n), step_vehicle(i, plan) for every i, then
-    # end_steps(plan) is bit for bit what n calls of step() do.
+    # end_steps(plan) is bit for bit what n calls of step() do.  A world with decks moves its
+    # targets in begin_steps (a vehicle on a deck feels where the deck is at each step).
     def begin_steps(self, n: int) -> list:
-        """The plan of the next n steps: (t, wind) each, the wind drawn in step order."""
+        """The plan of the next n steps: (t, wind, decks) each, the wind drawn in step order; decks:
+        where the targets' decks are at each step (None: no decks)."""
         dt, plan = self.dt, []
         for k in range(n):
             t = self.t if k == 0 else (self.steps + k) * dt
-            plan.append((t, self.wind.step(t, dt)))
+            decks = self._deck_states()
+            plan.append((t, self.wind.step(t, dt), decks))
+            if decks is not None:
+                for target in self.targets:
+                    target.step(t, dt)
         return plan
 
     def step_vehicle(self, i: int, plan: list) -> None:
         """Integrate vehicle i over the planned steps (the clock does not move: end_steps)."""
         vehicle, dt = self.vehicles[i], self.dt
-        for t, wind in plan:
-            self._step_vehicle(i, vehicle, t, dt, wind)
+        for t, wind, decks in plan:
+            self._step_vehicle(i, vehicle, t, dt, wind, decks)
 
     def end_steps(self, plan: list) -> None:
-        """After every vehicle's step_vehicle(plan): the targets' steps and the clock."""
+        """After every vehicle's step_vehicle(plan): the targets' steps (unless begin_steps made
+        them) and the clock."""
         dt = self.dt
-        for t, _ in plan:
-            for target in self.targets:
-                target.step(t, dt)
+        for t, _, decks in plan:
+            if decks is None:
+                for target in self.targets:
+                    target.step(t, dt)
             self.steps += 1
             self.t = self.steps * dt
 
-    def _step_vehicle(self, i: int, vehicle: SimVehicle, t: float, dt: float, wind) -> None:
+    def _deck_states(self):
+        """(position, velocity) of every target now, for the decks; None in a world without decks."""
+        return [(target.p, target.v) for target in self.targets] if self.decks else None
+
+    def _step_vehicle(self, i: int, vehicle: SimVehicle, t: float, dt: float, wind, decks=None) -> None:
         force = torque = _ZERO
         for imp in self.impulses:
             if imp.vehicle == i and imp.active(t):
                 force = tuple(a + b for a, b in zip(force, imp.force))
                 torque = tuple(a + b for a, b in zip(torque, imp.torque))
         body = vehicle.body
+        if decks is not None:
+            force, torque = self._on_decks(vehicle, force, torque, decks)
         body.step(dt, vehicle.commands, wind, force, torque)
         for shove in self.shoves:
             if shove.vehicle == i:
@@ -171,8 +196,27 @@ class World:
                     s = body.state
                     s.p = (s.p[0] + delta[0], s.p[1] + delta[1], s.p[2] + delta[2])
                     body.set_state(s)
-        if body.in_contact != vehicle.was_in_contact or vehicle._change_since is not None:
-            self._debounce_contact(vehicle, body.in_contact, t + dt)
+        contact = body.in_contact or vehicle.on_deck is not None
+        if contact != vehicle.was_in_contact or vehicle._change_since is not None:
+            self._debounce_contact(vehicle, contact, t + dt)
+
+    def _on_decks(self, vehicle: SimVehicle, force, torque, decks):
+        """The decks' push and friction (sitl/deck.py), added to the step's external force and torque."""
+        if vehicle.deck is None:
+            vehicle.deck = DeckContact(vehicle.airframe)
+        vehicle.on_deck = None
+        if getattr(vehicle.body, "held", False):  # in a hand: the hand holds it, not a deck
+            return force, torque
+        state = vehicle.body.state
+        for j, (target, (p, v)) in enumerate(zip(self.targets, decks)):
+            if target.deck_height <= 0.0:
+                continue
+            f, tau = vehicle.deck.forces(state, p, v, target.deck_height, target.deck_radius)
+            if vehicle.deck.touching:
+                vehicle.on_deck = j
+                force = (force[0] + f[0], force[1] + f[1], force[2] + f[2])
+                torque = (torque[0] + tau[0], torque[1] + tau[1], torque[2] + tau[2])
+        return force, torque
 
     @staticmethod
     def _debounce_contact(vehicle: SimVehicle, contact: bool, now: float) -> None:

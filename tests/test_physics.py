@@ -324,10 +324,12 @@ def test_sleeping_is_reproducible_in_a_world():
     assert norm(tuple(x - y for x, y in zip(first[0].p, awake[0].p))) < 1e-4
 
 
-def test_vehicle_by_vehicle_steps_are_the_world_steps_bit_for_bit():
+@pytest.mark.parametrize("deck", [False, True])
+def test_vehicle_by_vehicle_steps_are_the_world_steps_bit_for_bit(deck):
     """begin_steps / step_vehicle in any vehicle order / end_steps (how the HIL server integrates
     each vehicle as its flight stack answers) equals calling step() as often, to the last bit:
-    turbulent wind, impulses, shoves, ground contact, a ground target."""
+    turbulent wind, impulses, shoves, ground contact, a ground target (deck: and a vehicle riding
+    a second target's moving deck)."""
     import random
 
     from sitl.targets import GroundTarget
@@ -341,23 +343,30 @@ def test_vehicle_by_vehicle_steps_are_the_world_steps_bit_for_bit():
         world.impulses = [Impulse(1, 0.03, 0.05, (0.5, 0.0, 0.0), (0.0, 0.01, 0.0))]
         world.shoves = [Shove(2, 0.1, (0.2, 0.0, 0.0), 0.05)]
         world.add_target(GroundTarget(waypoints=[(5.0, 0.0)], speed=1.0))
+        if deck:
+            world.add_vehicle(af, RigidState(p=(6.0, 3.0, 0.25 + resting_height(af))))
+            world.add_target(GroundTarget(position=(6.0, 3.0), velocities=[(0.1, 0.5, 0.0)], deck_height=0.25,
+                                          deck_radius=0.5))
         return world
 
     def snapshot(world):
         return [(v.body.state, tuple(v.body.motor_speeds), v.body.in_contact, tuple(v.events)) for v in world.vehicles] + [
-            (world.t, world.steps, world.targets[0].p)]
+            (world.t, world.steps, [target.p for target in world.targets])]
 
     rng = random.Random(1)
     stepped, planned = make(), make()
     for tick in range(100):
-        commands = [[rng.uniform(0.0, 0.9) for _ in range(4)] for _ in range(3)]
+        commands = [[rng.uniform(0.0, 0.9) for _ in range(4)] for _ in range(3)] + [[0.0] * 4] * deck
         for world in (stepped, planned):
             for vehicle, u in zip(world.vehicles, commands):
                 vehicle.commands = list(u)
         for _ in range(4):
             stepped.step()
         plan = planned.begin_steps(4)
-        for i in rng.sample(range(3), 3):
+        n = len(planned.vehicles)
+        for i in rng.sample(range(n), n):
             planned.step_vehicle(i, plan)
         planned.end_steps(plan)
         assert snapshot(planned) == snapshot(stepped), tick
+    if deck:
+        assert stepped.vehicles[3].on_deck == 1 and stepped.vehicles[3].body.state.v[0] > 0.4  # riding

@@ -3,6 +3,7 @@
     tracker = TargetTracker(params)               # TGT_* read live from a ParamStore-like mapping
     estimate = tracker.update(t, ctx.contacts)    # each planner tick: new reports in, predicted to t
     estimate.p, estimate.v, estimate.age, estimate.sigma_p   # None: no target, or lost (TGT_TOUT)
+    tracker.predict(t)                            # the same from the reports taken in so far (logs)
 
 The target is a MAVLink system the vehicle hears (companion/contacts.py): GLOBAL_POSITION_INT of a
 ground vehicle, or FOLLOW_TARGET of a ground station's follow-me. Its reports are noisy (motion
@@ -116,6 +117,13 @@ class TargetTracker:
         age = t - self._t
         self.last = None if age > prm["TGT_TOUT"] else self._predicted(t, age)
         return self.last
+
+    def predict(self, t: float) -> TargetEstimate | None:
+        """The estimate at t from the reports taken in so far, taking in none (for logs: asking
+        does not change what the filter has seen)."""
+        if self._kf is None or self._t is None or t - self._t > self.params["TGT_TOUT"]:
+            return None
+        return self._predicted(t, t - self._t)
 
     def _report(self, t: float, p: Vec3) -> None:
         pos_var = self.params["TGT_POS_SD"] ** 2

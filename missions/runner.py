@@ -23,6 +23,11 @@ every vehicle under `fleet` (around the first ground target, from the time all o
 A vehicle thrown by a simulated hand also gets the toss metrics of missions/toss_metrics.py
 (docs/TOSS.md).
 
+A vehicle whose target filter (ctx.target, companion/target_estimate.py) tracked a simulated ground
+target logs its estimate against the target's truth every tick (TARGET_COLUMNS, predicted without
+taking in reports, so logging changes nothing) and gets the `target` metrics of
+missions/track_metrics.py.
+
 What the estimator is given (docs/estimation.md):
 - IMU (accelerometer, gyro) and magnetometer every tick; GPS fixes (converted to the local frame
   about the scenario's origin) and barometric altitude (above the origin) when the scenario
@@ -57,10 +62,12 @@ from missions.fleet_metrics import fleet_metrics, fleet_series, formation_goal, 
 from missions.metrics import flight_metrics
 from missions.peer_channel import PeerChannel, own_reports
 from missions.toss_metrics import toss_metrics
+from missions.track_metrics import estimate_error
 from missions.scenario import Scenario, VehicleSpec
 from sitl.airframe import Airframe
 from sitl.body import G, RigidState
 from sitl.scenario import build_world
+from sitl.targets import TARGET_SYSID
 from sitl.vec import rotate_inv
 from sitl.world import finite_state
 
@@ -127,7 +134,13 @@ class Pilot:
     commands: tuple = ()  # [[vehicles.commands]] in time order, sent as the clock passes them
     commands_next: int = 0
     command_results: list = field(default_factory=list)  # (t, command, CommandResult or None)
+    target_rows: list = field(default_factory=list)  # the target filter against the truth, per tick (TARGET_COLUMNS)
 
+
+# the target filter's estimate against the simulator's truth (missions/track_metrics.py)
+TARGET_COLUMNS = ("tgt_true_x", "tgt_true_y", "tgt_true_vx", "tgt_true_vy", "tgt_est_x", "tgt_est_y",
+                  "tgt_est_vx", "tgt_est_vy", "tgt_age", "tgt_sigma", "tgt_raw_x", "tgt_raw_y")
+_NO_TARGET = (math.nan,) * len(TARGET_COLUMNS)
 
 _ONBOARD_PARAMS = {p.name for p in onboard_params()}
 
@@ -230,6 +243,9 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
             log[f"u_{i}"] = np.array([row[len(COLUMNS) + i] for row in pilot.rows], dtype=float)
         for j, name in enumerate(pilot.telemetry_names):  # the modes' telemetry (companion/modes/base.py)
             log[f"tm_{name}"] = np.array([row[len(COLUMNS) + n_motors + j] for row in pilot.rows], dtype=float)
+        if any(not math.isnan(row[4]) for row in pilot.target_rows):  # its target filter tracked a target
+            for name, col in zip(TARGET_COLUMNS, zip(*pilot.target_rows)):
+                log[name] = np.array(col, dtype=float)
         log["err"] = np.sqrt((log["p_x"] - log["ref_p_x"]) ** 2 + (log["p_y"] - log["ref_p_y"]) ** 2
                              + (log["p_z"] - log["ref_p_z"]) ** 2)
         logs[vehicle.name] = log
@@ -239,6 +255,8 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
         m["estimator"] = pilot.onboard.estimator_name
         m["airframe"] = vehicle.airframe.name
         m["onboard_us_per_step"] = 1e6 * pilot.compute_time / max(pilot.ticks, 1)  # the whole onboard tick
+        if "tgt_est_x" in log:
+            m["target"] = estimate_error(log)
         if is_thrown(pilot.spec):
             # a thrown vehicle's crash is the toss's: contact tilted or sinking fast after the release
             m.update(toss_metrics(log, vehicle.events, vehicle.airframe, _throw_timeline(pilot)))
@@ -352,6 +370,23 @@ def _control_tick(pilot: Pilot, clock, peer_reports=()) -> None:
                        *state.p, *state.v, *state.q, *out_rest,
                        float(onboard.mixer.saturated), float(in_contact), *commands,
                        *_telemetry(pilot)))
+    if world.targets:
+        pilot.target_rows.append(_target_row(pilot.vehicle, world, frame.t))
+
+
+def _target_row(vehicle, world, t: float) -> tuple:
+    """The vehicle's target filter at t (predicted, taking in no report) against the simulated
+    target it tracks, and that target's last report carried forward (TARGET_COLUMNS)."""
+    tracker = vehicle.ctx.target
+    estimate = tracker.predict(t)
+    j = estimate.sysid - TARGET_SYSID if estimate is not None else -1
+    if not 0 <= j < len(world.targets):  # nothing tracked, or not a simulated target (a follow-me GCS)
+        return _NO_TARGET
+    target, contact = world.targets[j], vehicle.contacts.get(estimate.sysid)
+    raw = contact.position_at(t) if contact is not None else None
+    return (target.p[0], target.p[1], target.v[0], target.v[1], estimate.p[0], estimate.p[1],
+            estimate.v[0], estimate.v[1], estimate.age, estimate.sigma_p,
+            *(raw[:2] if raw is not None else (math.nan, math.nan)))
 
 
 def _telemetry(pilot: Pilot) -> tuple:

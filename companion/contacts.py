@@ -15,11 +15,13 @@ about the vehicle's origin; `t` is the flight clock of the frame the report arri
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 
 from companion.params import Param
 
 Vec3 = tuple[float, float, float]
+RECENT = 10  # position reports kept per contact: a second of 10 Hz reports for a filter asking less often
 
 
 PARAMS = [Param("NAV_CONT_TOUT", 5.0, "s", "a target or peer not heard from this long is forgotten (flight clock)",
@@ -37,6 +39,7 @@ class Contact:
     t: float | None = None  # flight clock of the last position report
     status: int | None = None  # MAV_STATE from its HEARTBEAT's system_status (5 CRITICAL, 6 EMERGENCY, ...)
     follow: bool = False  # it sent FOLLOW_TARGET (a ground station's follow-me): a target to follow
+    recent: deque = field(default_factory=lambda: deque(maxlen=RECENT))  # (t, p) of its last reports, oldest first
 
     def position_at(self, t: float) -> Vec3 | None:
         """The last position carried forward with its velocity to flight time t."""
@@ -65,6 +68,7 @@ class Contacts:
             contact.follow = True
         if p is not None:
             contact.p, contact.v, contact.t = p, v, t
+            contact.recent.append((t, p))
         return contact
 
     def get(self, sysid: int) -> Contact | None:

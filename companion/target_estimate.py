@@ -99,7 +99,8 @@ class TargetTracker:
         self.last = None
 
     def update(self, t: float, contacts) -> TargetEstimate | None:
-        """Feed every new report (Contact.t changed) of the chosen target, predict to t."""
+        """Feed every new report (Contact.t changed; those of Contact.recent since the last one
+        taken in) of the chosen target, predict to t."""
         prm = self.params
         sysid = chosen_sysid(int(prm["TGT_SYSID"]), contacts)
         contact = contacts.get(sysid) if sysid is not None else None
@@ -110,10 +111,11 @@ class TargetTracker:
         if sysid != self.sysid or order != self._order or (self._t is not None and contact.t < self._t):
             self.reset()  # another target, another model, or its clock went back (a restart)
             self.sysid, self._order = sysid, order
-        if self._t is None or contact.t > self._t:
-            if self._t is not None and contact.t - self._t > prm["TGT_TOUT"]:
-                self._kf = None  # back after being lost: a new track
-            self._report(contact.t, contact.p)
+        for t_report, p in contact.recent:  # every report since the last one taken in, in order
+            if self._t is None or t_report > self._t:
+                if self._t is not None and t_report - self._t > prm["TGT_TOUT"]:
+                    self._kf = None  # back after being lost: a new track
+                self._report(t_report, p)
         age = t - self._t
         self.last = None if age > prm["TGT_TOUT"] else self._predicted(t, age)
         return self.last

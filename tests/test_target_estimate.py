@@ -132,3 +132,17 @@ def test_the_tgt_parameters_are_the_vehicles_and_its_context_tracker_reads_them_
     vehicle.params.set("TGT_SYSID", 203)
     vehicle.contacts.heard(0.0, 203, kind=1, p=(1.0, 2.0, 0.0))
     assert vehicle.ctx.target.update(0.0, vehicle.contacts).sysid == 203
+
+
+def test_a_filter_asked_less_often_than_reports_arrive_takes_in_every_report():
+    rng = random.Random(4)
+    trackers = [TargetTracker(ParamSet(PARAMS)) for _ in range(2)]
+    contacts = Contacts()
+    for k in range(100):
+        t = k / RATE
+        contacts.heard(t, 200, kind=10, p=(t + rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), 0.0))
+        trackers[0].update(t, contacts)  # every report
+        if k % 5 == 4:
+            trackers[1].update(t, contacts)  # at 2 Hz
+    every, sometimes = (tracker.update(10.0, contacts) for tracker in trackers)
+    assert every.p == pytest.approx(sometimes.p, abs=1e-12) and every.v == pytest.approx(sometimes.v, abs=1e-12)

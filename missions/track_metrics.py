@@ -1,10 +1,15 @@
-"""Metrics of the tracking modes of chapter 5 (docs/TRACKING.md), from a runner log.
+"""Metrics of the tracking chapter (docs/TRACKING.md) from a flight log (missions/runner.py).
 
-    hopf_metrics(log, params, command_results) -> dict    HOPF_TRACK (§5.1): the circle, the stages, the landing
+    estimate_error(log)   the target filter's estimate against the simulator's truth
+    hopf_metrics(log, params, command_results)   HOPF_TRACK (§5.1): the circle about the target's truth,
+                          the stages against their commands, the landing on the target
 
-`log` is a vehicle's log of missions/runner.py: ground truth p_*, v_*, in_contact, the mode's telemetry
-tm_HOPF_*, and the first ground target's truth tgt_p_*, tgt_v_* (TARGET_COLUMNS). Everything is
-measured on the truth (the vehicle's and the target's), not on what the vehicle estimated.
+The in-process runner logs, for a vehicle whose target filter tracked a simulated ground target,
+per control tick: the truth (`tgt_true_x`, `_y`, `_vx`, `_vy`), the filter's estimate at that
+tick (`tgt_est_x`, `_y`, `_vx`, `_vy`; companion/target_estimate.py `predict`), its `tgt_age`
+(s since the last report it took in) and `tgt_sigma` (m), and the raw alternative: the last report
+carried forward with its own velocity (`tgt_raw_x`, `_y`, Contact.position_at). NaN where there
+is no estimate. Errors are horizontal (the target drives on the ground).
 """
 
 from __future__ import annotations
@@ -16,13 +21,48 @@ import numpy as np
 from companion.hopf import STAGE_CENTRE, STAGE_CIRCLE, STAGE_LAND
 from companion.modes.hopf_track import MAV_CMD_USER_4, MAV_CMD_USER_5, STAGE_LANDED
 
-TARGET_COLUMNS = ("tgt_p_x", "tgt_p_y", "tgt_p_z", "tgt_v_x", "tgt_v_y", "tgt_v_z")
+SETTLE = 1.0  # s after the first estimate before the errors count (the filter's start-up)
+GAP = 0.3  # s: an estimate older than this (three report periods at 10 Hz) is coasting through a dropout
+
+
+def _rms(values: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(values ** 2))) if values.size else float("nan")
+
+
+def _max(values: np.ndarray) -> float:
+    return float(np.max(values)) if values.size else float("nan")
+
+
+def estimate_error(log: dict, settle: float = SETTLE, gap: float = GAP) -> dict:
+    """rms, max (m): horizontal estimate error from `settle` s after the first estimate on;
+    dropout_max (m): the largest while coasting (age > gap s; NaN if it never did), coasting (s);
+    v_rms (m/s): velocity error; raw_rms (m): the last report carried forward instead;
+    sigma_rms (m): the filter's own spread (RMS of sigma_p). {"estimated": False} without estimates."""
+    if "tgt_est_x" not in log:
+        return {"estimated": False}
+    t = log["t"]
+    have = np.isfinite(log["tgt_est_x"]) & np.isfinite(log["tgt_true_x"])
+    if not have.any():
+        return {"estimated": False}
+    window = have & (t >= t[have][0] + settle - 1e-9)
+    error = np.hypot(log["tgt_est_x"] - log["tgt_true_x"], log["tgt_est_y"] - log["tgt_true_y"])[window]
+    v_error = np.hypot(log["tgt_est_vx"] - log["tgt_true_vx"], log["tgt_est_vy"] - log["tgt_true_vy"])[window]
+    raw = np.hypot(log["tgt_raw_x"] - log["tgt_true_x"], log["tgt_raw_y"] - log["tgt_true_y"])[window]
+    coasting = log["tgt_age"][window] > gap
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    return {"estimated": True, "rms": _rms(error), "max": _max(error), "dropout_max": _max(error[coasting]),
+            "coasting": float(np.count_nonzero(coasting) * dt), "v_rms": _rms(v_error),
+            "raw_rms": _rms(raw[np.isfinite(raw)]), "sigma_rms": _rms(log["tgt_sigma"][window])}
+
+
+# -- HOPF_TRACK (docs/TRACKING.md "HOPF_TRACK")
+
 HOPF_SETTLE = 10.0  # s after the circling stage begins before the circle is measured (joining takes ~5 s)
 
 
 def _offset(log: dict) -> np.ndarray:
     """The vehicle's horizontal offset from the target's true position, (n, 2)."""
-    return np.stack([log["p_x"] - log["tgt_p_x"], log["p_y"] - log["tgt_p_y"]], axis=1)
+    return np.stack([log["p_x"] - log["tgt_true_x"], log["p_y"] - log["tgt_true_y"]], axis=1)
 
 
 def stage_times(t: np.ndarray, stage: np.ndarray) -> dict[int, float]:
@@ -52,7 +92,7 @@ def hopf_metrics(log: dict, params, command_results=()) -> dict:
     rate, direction, height), the stage times against their commands, the landing on the target."""
     t, stage = log["t"], log["tm_HOPF_STAGE"]
     offset = _offset(log)
-    height = log["p_z"] - log["tgt_p_z"]
+    height = log["p_z"] - params["HOPF_DECK_Z"]  # above the landing point (the target drives on z = 0)
     times = stage_times(t, stage)
     out = {"stages": {int(k): v for k, v in times.items()}, "stage_order_ok": _in_order(stage),
            "radius_goal": math.sqrt(params["HOPF_MU"])}
@@ -99,16 +139,13 @@ def _landing(log: dict, times: dict) -> dict:
     if not after.any():
         return {"landed": False}
     offset = _offset(log)
-    rel_v = np.stack([log["v_x"] - log["tgt_v_x"], log["v_y"] - log["tgt_v_y"]], axis=1)
+    rel_v = np.stack([log["v_x"] - log["tgt_true_vx"], log["v_y"] - log["tgt_true_vy"]], axis=1)
     i = int(np.argmax(after))
     out = {"landed": STAGE_LANDED in times, "contact_t": float(t[i]), "contact_error": float(np.hypot(*offset[i])),
            "contact_rel_speed": float(np.hypot(*rel_v[i])),
-           "target_speed": float(math.hypot(log["tgt_v_x"][i], log["tgt_v_y"][i]))}
+           "target_speed": float(math.hypot(log["tgt_true_vx"][i], log["tgt_true_vy"][i]))}
     if STAGE_LANDED in times:
         j = int(np.argmax(t >= times[STAGE_LANDED]))
         out["touchdown_t"] = float(t[j])
         out["touchdown_error"] = float(np.hypot(*offset[j]))
     return out
-
-
-__all__ = ["TARGET_COLUMNS", "circle_metrics", "hopf_metrics", "stage_times"]

@@ -69,7 +69,7 @@ def test_static_ugv_three_stage_centres_at_altitude_then_lands_vertically():
     assert hopf["stage_delays"] == {"centre": pytest.approx(10.0, abs=0.01), "land": pytest.approx(10.0, abs=0.01)}
     log = result.logs["drone"]
     i = np.searchsorted(log["t"], hopf["stages"][LAND]) - 1  # the moment before the descent
-    assert math.hypot(log["p_x"][i] - log["tgt_p_x"][i], log["p_y"][i] - log["tgt_p_y"][i]) < 0.05
+    assert math.hypot(log["p_x"][i] - log["tgt_true_x"][i], log["p_y"][i] - log["tgt_true_y"][i]) < 0.05
     assert log["p_z"][i] == pytest.approx(1.5, abs=0.05)
     assert hopf["landing"]["contact_error"] < 0.05
     # the telemetry the ground station is sent: T_F1, T_F2 frozen 10 s after the commands

@@ -38,7 +38,7 @@ def assert_circle(hopf: dict, tolerance: float = 0.05):
     assert abs(c["radius_mean"] - 1.0) < tolerance, c
     assert c["rate"] == pytest.approx(-1.0, abs=0.02)  # negative about +z: clockwise seen from above
     assert c["turns"] >= 1.9
-    assert c["height_mean"] == pytest.approx(1.5, abs=0.05)
+    assert c["height_mean"] == pytest.approx(1.5, abs=0.05)  # above the deck's top
 
 
 def test_static_ugv_two_stage_circle_then_land_from_the_circle_10_s_after_the_command():
@@ -70,7 +70,7 @@ def test_static_ugv_three_stage_centres_at_altitude_then_lands_vertically():
     log = result.logs["drone"]
     i = np.searchsorted(log["t"], hopf["stages"][LAND]) - 1  # the moment before the descent
     assert math.hypot(log["p_x"][i] - log["tgt_true_x"][i], log["p_y"][i] - log["tgt_true_y"][i]) < 0.05
-    assert log["p_z"][i] == pytest.approx(1.5, abs=0.05)
+    assert log["p_z"][i] == pytest.approx(0.25 + 1.5, abs=0.05)  # h above the deck
     assert hopf["landing"]["contact_error"] < 0.05
     # the telemetry the ground station is sent: T_F1, T_F2 frozen 10 s after the commands
     assert log["tm_HOPF_TF1"][-1] == pytest.approx(35.0, abs=0.01) and log["tm_HOPF_TF2"][-1] == pytest.approx(43.0, abs=0.01)
@@ -78,25 +78,31 @@ def test_static_ugv_three_stage_centres_at_altitude_then_lands_vertically():
 
 def test_a_ugv_that_drives_off_is_circled_at_one_metre_and_landed_on():
     """(5.6)-(5.8) about a UGV that starts from rest at 8 s and drives at 0.3 m/s (its one acceleration is
-    what S8 item 4 is about): a 1.00 +- 0.05 m circle about it throughout, and the landing on it while it
-    drives (horizontal match at the first contact; the deck comes with the simulator's UGV deck)."""
+    what S8 item 4 is about): a 1.00 +- 0.05 m circle about it throughout, and the landing on its deck
+    while it drives, at its speed."""
     result = run_scenario(scenario("hopf_moving", target={"waypoints": [[20.0, 1.0]], "speed": 0.3, "loop": False}))
     hopf = result.metrics["drone"]["hopf"]
     assert_circle(hopf)
     assert hopf["circle"]["radius_min"] > 0.95 and hopf["circle"]["radius_max"] < 1.05
     landing = hopf["landing"]
     assert landing["target_speed"] == pytest.approx(0.3, abs=1e-6)
-    assert landing["contact_error"] < 0.10 and landing["contact_rel_speed"] < 0.15
+    assert landing["contact_error"] < 0.10 and landing["contact_rel_speed"] < 0.15 and landing["touchdown_error"] < 0.10
 
 
 def test_random_waypoints_keep_the_circle_on_average_and_land_on_the_ugv():
     """Fig. 5.11: the UGV driven through random points, turning sharply at each: the circle deforms at the
     turns (the estimate lags them) but keeps its radius on average, and the drone lands on it moving."""
-    result = run_scenario(scenario("hopf_moving"))
+    seen = {}
+    result = run_scenario(scenario("hopf_moving"), on_tick=lambda t, pilots: seen.setdefault("sim", pilots[0].bridge.sim))
     hopf = result.metrics["drone"]["hopf"]
     assert abs(hopf["circle"]["radius_mean"] - 1.0) < 0.05 and hopf["circle"]["rate"] == pytest.approx(-1.0, abs=0.02)
     assert list(hopf["stages"]) == [APPROACH, CIRCLE, CENTRE, LAND, LANDED]
-    assert hopf["landing"]["contact_error"] < 0.10 and hopf["landing"]["target_speed"] > 0.2
+    landing = hopf["landing"]
+    assert landing["contact_error"] < 0.10 and landing["touchdown_error"] < 0.10 and landing["target_speed"] > 0.2
+    world = seen["sim"].world  # disarmed on the deck, it rides on with the UGV to the end
+    (x, y, z), (gx, gy, _) = world.vehicles[0].body.state.p, world.targets[0].p
+    assert math.hypot(x - gx, y - gy) < 0.10 and z == pytest.approx(0.35, abs=0.03)
+    assert math.isnan(result.logs["drone"]["ref_p_x"][-1])  # motors off
 
 
 def test_with_half_a_metre_of_noise_on_both_positions_the_flight_stays_stable():

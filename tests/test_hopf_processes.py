@@ -65,4 +65,4 @@ def test_a_ground_station_flies_the_three_stage_ending_over_processes(tmp_path):
         sorted(set(stages)) == [0, 1, 2, 3]  # the last value may be sent just before the mode hands over
     last = gcs.of_type("LOCAL_POSITION_NED")[-1]
     assert math.hypot(last.x - UGV_NED[0], last.y - UGV_NED[1]) < 0.10  # landed on the UGV
-    assert -last.z < 0.2  # on the ground
+    assert 0.25 < -last.z < 0.45  # on its deck (0.25 m high; the legs 0.1 m)

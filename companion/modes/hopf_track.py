@@ -225,6 +225,7 @@ class HopfTrack(Mode):
                 return (p_d[0], p_d[1], floor), (v_d[0], v_d[1], 0.0), (a_d[0], a_d[1], 0.0)
             self.sink_from = (t, min(p_d[2], floor))
             self.ctx.detector.restart()
+        self.ctx.detector.landing_on(self.estimate.v)  # judged relative to the moving deck
         speed = prm["NAV_LAND_SPEED"]
         t0, z0 = self.sink_from
         z = max(z0 - speed * (t - t0), p_g[2] - 1.0)

@@ -184,6 +184,7 @@ BENCH = {
     ".venv/bin/python bench/pirouette.py --seeds 5 --figures docs/gestures":
         "--seeds 1 --airframes crazyflie --loops 1 --figures {tmp}",
     ".venv/bin/python bench/formation_scenarios.py": "formation3 --duration 1",
+    ".venv/bin/python bench/tracking.py --hopf": "--hopf --duration 3 --doc {tmp}/TRACKING.md --figures {tmp}/figures",
 }
 # what each benchmark's table starts with (its header line)
 BENCH_TABLE = {
@@ -192,7 +193,7 @@ BENCH_TABLE = {
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
     "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
     "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)", "gestures.py": "session: reference pitch",
-    "fleets.py": "| method | converged",
+    "fleets.py": "| method | converged", "tracking.py": "| scenario | radius",
     "pirouette.py": "lost max m", "formation_scenarios.py": "| scenario | agents",
 }
 
@@ -228,6 +229,11 @@ ELSEWHERE = {
     "quatstack peers": "tests/test_help_examples.py::test_peers_examples_forward_between_members (its --help example)",
     "quatstack peers --loss 0.2 --delay 0.1 --jitter 0.02 --seed 7":
         "tests/test_help_examples.py::test_peers_examples_forward_between_members (its --help example)",
+    "quatstack gcs hopf centre": "tests/test_hopf_processes.py::test_a_ground_station_flies_the_three_stage_ending_over_processes",
+    "quatstack gcs hopf land": "tests/test_hopf_processes.py::test_a_ground_station_flies_the_three_stage_ending_over_processes",
+    "quatstack gcs hopf land --three-stage":
+        "tests/test_hopf_processes.py::test_a_ground_station_flies_the_three_stage_ending_over_processes (param1 = 1: "
+        "tests/test_hopf_mode.py::test_the_stage_commands_are_refused_out_of_order)",
     "dask scheduler --port 8786": "tests/test_campaign.py::test_the_documented_cluster_commands_run_a_campaign",
     "dask worker tcp://HEAD:8786 --nworkers 2 --nthreads 1":
         "tests/test_campaign.py::test_the_documented_cluster_commands_run_a_campaign",

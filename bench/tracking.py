@@ -1,0 +1,127 @@
+"""The figures of docs/TRACKING.md, one command per mode.
+
+Run:  .venv/bin/python bench/tracking.py --hopf    [--doc docs/TRACKING.md] [--figures docs/tracking]
+                                                   [--duration S]
+
+--hopf flies the HOPF_TRACK scenarios (missions/scenarios/hopf_*.toml) in-process, measures each on the
+simulator's truth (missions/track_metrics.py hopf_metrics), writes the table between the HOPF markers
+of docs/TRACKING.md (a --doc that does not exist is written with the table alone) and the figures
+of HOPF_FIGURES (top views, per-axis responses, stage timelines: missions/track_plots.py) into --figures.
+It also flies hopf_static with the thesis's law as printed (CTL_FF_ACC = 0) and with the geometric
+controller, for the radius each gives. --duration shortens every flight (a check that it runs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from missions import track_plots  # noqa: E402
+from missions.runner import run_scenario  # noqa: E402
+from missions.scenario import resolve_scenario_path, scenario_from_dict  # noqa: E402
+from vocabulary.toml_schema import read_toml  # noqa: E402
+
+HOPF_BEGIN = "<!-- tracking:hopf begin (bench/tracking.py --hopf writes this table) -->"
+HOPF_END = "<!-- tracking:hopf end -->"
+# (label, scenario, controller or None, extra params)
+HOPF_RUNS = (
+    ("static, two-stage (Fig. 5.4)", "hopf_static", None, {}),
+    ("static, three-stage (Fig. 5.5)", "hopf_static3", None, {}),
+    ("random points, three-stage (Fig. 5.11)", "hopf_moving", None, {}),
+    ("random points, two-stage (Fig. 5.10)", "hopf_moving2", None, {}),
+    ("±0.5 m noise, three-stage (§5.1.4)", "hopf_noise", None, {}),
+    ("experiment profile, AR.Drone 2, (5.13) (Figs. 5.6-5.7)", "hopf_experiment", None, {}),
+    ("static, (5.9) as printed (CTL_FF_ACC = 0)", "hopf_static", None, {"CTL_FF_ACC": 0}),
+    ("static, geometric controller", "hopf_static", "geometric", {}),
+)
+# the figures docs/TRACKING.md shows: scenario -> which of top (view), axes, stages
+HOPF_FIGURES = {"hopf_static": ("axes",), "hopf_static3": ("axes", "stages"), "hopf_moving": ("top", "stages"),
+                "hopf_moving2": ("top",), "hopf_noise": ("top", "axes"), "hopf_experiment": ("axes",)}
+
+
+def fly(name: str, controller: str | None, params: dict, duration: float | None):
+    path = resolve_scenario_path(name)
+    data = read_toml(path)
+    drone = data["vehicles"][0]
+    drone["params"] = {**drone.get("params", {}), **params}
+    if controller:
+        drone["controller"] = controller
+    if duration is not None:
+        data["duration"] = duration
+        data.setdefault("metrics", {})["start"] = 0.0
+    return run_scenario(scenario_from_dict(data, str(path)))
+
+
+def _f(value, digits: int = 3) -> str:
+    return "–" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
+
+
+def hopf_row(label: str, hopf: dict, crashed: bool, target: dict) -> str:
+    c, landing = hopf.get("circle", {}), hopf.get("landing", {})
+    delays = hopf.get("stage_delays", {})
+    radius = f"{_f(c.get('radius_mean'))} ({_f(c.get('radius_min'), 2)}–{_f(c.get('radius_max'), 2)})" if c else "–"
+    stages = " → ".join(str(s) for s in hopf.get("stages", {}))
+    delay = ", ".join(f"{k} {v:.2f}" for k, v in delays.items()) or "–"
+    where = _f(landing.get("touchdown_error")) if landing.get("landed") else "not landed"
+    return (f"| {label} | {radius} | {_f(c.get('rate'))} | {_f(c.get('height_mean'), 2)} | {stages} | {delay} | "
+            f"{where} | {_f(landing.get('target_speed'), 2)} | {_f(target.get('rms'))} | {'yes' if crashed else 'no'} |")
+
+
+def hopf(doc: Path, figures: Path, duration: float | None) -> str:
+    rows = ["| scenario | radius m, mean (min–max) | rate rad/s | height m | stages | stage after command s | "
+            "landed, m from the UGV | UGV speed m/s | estimate RMS m | crashed |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+    figures.mkdir(parents=True, exist_ok=True)
+    for label, name, controller, params in HOPF_RUNS:
+        started = time.perf_counter()
+        result = fly(name, controller, params, duration)
+        m = result.metrics["drone"]
+        rows.append(hopf_row(label, m["hopf"], m["crashed"], m.get("target", {})))
+        if not params and controller is None:
+            log = result.logs["drone"]
+            draw = {"top": lambda: track_plots.hopf_top_view(log, f"{name}: top view (truth)"),
+                    "axes": lambda: track_plots.hopf_axes(log, f"{name}: x, y, z against the generator"),
+                    "stages": lambda: track_plots.hopf_timeline(log, m["hopf"], f"{name}: stages")}
+            for kind in HOPF_FIGURES.get(name, ()):
+                track_plots.save(draw[kind](), figures / f"{name}_{kind}.png")
+        print(f"{name:16s} {controller or '':10s} {params or ''} {time.perf_counter() - started:.1f} s", file=sys.stderr)
+    table = "\n".join(rows)
+    _write_between(doc, HOPF_BEGIN, HOPF_END, table)
+    return table
+
+
+def _write_between(doc: Path, begin: str, end: str, table: str) -> None:
+    block = f"{begin}\n{table}\n{end}"
+    if doc.exists():
+        text = doc.read_text(encoding="utf-8")
+        if begin in text and end in text:
+            text = re.sub(re.escape(begin) + ".*?" + re.escape(end), lambda _: block, text, flags=re.S)
+        else:
+            text = text.rstrip() + "\n\n" + block + "\n"
+    else:
+        text = block + "\n"
+    doc.write_text(text, encoding="utf-8")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description="docs/TRACKING.md's tables and figures")
+    parser.add_argument("--hopf", action="store_true", help="the HOPF_TRACK scenarios (§5.1)")
+    parser.add_argument("--doc", default=str(ROOT / "docs" / "TRACKING.md"), help="the page to write the tables into")
+    parser.add_argument("--figures", default=str(ROOT / "docs" / "tracking"), help="where the figures go")
+    parser.add_argument("--duration", type=float, default=None, help="shorten every flight to S s (a quick check)")
+    args = parser.parse_args(argv)
+    if not args.hopf:
+        parser.error("name a mode: --hopf")
+    print(hopf(Path(args.doc), Path(args.figures), args.duration))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -82,6 +82,15 @@ def chosen_sysid(wanted: int, contacts) -> int | None:
     return None
 
 
+def _latest_run(reports) -> list:
+    """The newest reports in increasing time (before a clock went back, none of the older ones)."""
+    reports = list(reports)
+    start = len(reports) - 1
+    while start > 0 and reports[start - 1][0] < reports[start][0]:
+        start -= 1
+    return reports[max(start, 0):]
+
+
 class TargetTracker:
     PARAMS = PARAMS
 
@@ -111,7 +120,7 @@ class TargetTracker:
         if sysid != self.sysid or order != self._order or (self._t is not None and contact.t < self._t):
             self.reset()  # another target, another model, or its clock went back (a restart)
             self.sysid, self._order = sysid, order
-        for t_report, p in contact.recent:  # every report since the last one taken in, in order
+        for t_report, p in _latest_run(contact.recent):  # every report since the last one taken in
             if self._t is None or t_report > self._t:
                 if self._t is not None and t_report - self._t > prm["TGT_TOUT"]:
                     self._kf = None  # back after being lost: a new track

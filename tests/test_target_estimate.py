@@ -146,3 +146,15 @@ def test_a_filter_asked_less_often_than_reports_arrive_takes_in_every_report():
             trackers[1].update(t, contacts)  # at 2 Hz
     every, sometimes = (tracker.update(10.0, contacts) for tracker in trackers)
     assert every.p == pytest.approx(sometimes.p, abs=1e-12) and every.v == pytest.approx(sometimes.v, abs=1e-12)
+
+
+def test_after_the_flight_clock_went_back_only_the_new_reports_count():
+    tracker = TargetTracker(ParamSet(PARAMS))
+    contacts = Contacts()
+    for k in range(10):  # 5.0 .. 5.9 s, then the clock restarts at 0
+        contacts.heard(5.0 + k / RATE, 200, kind=10, p=(10.0 + k / RATE, 0.0, 0.0))
+        tracker.update(5.0 + k / RATE, contacts)
+    for k in range(3):
+        contacts.heard(k / RATE, 200, p=(-2.0, 1.0, 0.0))
+        estimate = tracker.update(k / RATE, contacts)
+        assert estimate.p == pytest.approx((-2.0, 1.0, 0.0), abs=1e-6) and estimate.age == 0.0

@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 from missions.toss_metrics import summary_line
+from missions.track_metrics import target_line
 
 
 def print_summary(result) -> None:
@@ -32,6 +33,8 @@ def print_summary(result) -> None:
                   f"position RMS {m['est_rms_position_error']:.3f} m (max {m['est_max_position_error']:.3f} m), "
                   f"velocity RMS {m['est_rms_velocity_error']:.3f} m/s, attitude RMS "
                   f"{m['est_rms_attitude_error_deg']:.2f} deg (max {m['est_max_attitude_error_deg']:.2f} deg)")
+        if m.get("target", {}).get("estimated"):  # its target filter (missions/track_metrics.py)
+            print(f"    {target_line(m['target'])}")
     fleet = next(iter(result.metrics.values()), {}).get("fleet")
     if fleet:  # a FORMATION fleet (missions/fleet_metrics.py): the same for every vehicle
         print(f"  fleet: {fleet_line(fleet)}")

@@ -1,6 +1,7 @@
 """Metrics of the tracking chapter (docs/TRACKING.md) from a flight log (missions/runner.py).
 
     estimate_error(log)   the target filter's estimate against the simulator's truth
+    target_line(m)        it in one line (`quatstack run`'s summary)
 
 The in-process runner logs, for a vehicle whose target filter tracked a simulated ground target,
 per control tick: the truth (`tgt_true_x`, `_y`, `_vx`, `_vy`), the filter's estimate at that
@@ -46,3 +47,11 @@ def estimate_error(log: dict, settle: float = SETTLE, gap: float = GAP) -> dict:
     return {"estimated": True, "rms": _rms(error), "max": _max(error), "dropout_max": _max(error[coasting]),
             "coasting": float(np.count_nonzero(coasting) * dt), "v_rms": _rms(v_error),
             "raw_rms": _rms(raw[np.isfinite(raw)]), "sigma_rms": _rms(log["tgt_sigma"][window])}
+
+
+def target_line(m: dict) -> str:
+    """estimate_error's figures as `quatstack run` prints them."""
+    coasting = (f", coasting {m['coasting']:.1f} s (max {m['dropout_max']:.3f} m)" if m["coasting"] > 0.0
+                else "")
+    return (f"target filter vs truth: RMS {m['rms']:.3f} m (last report carried forward: {m['raw_rms']:.3f} m), "
+            f"max {m['max']:.3f} m{coasting}, velocity RMS {m['v_rms']:.3f} m/s")

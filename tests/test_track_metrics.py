@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from missions.report import print_summary
 from missions.runner import run_scenario
 from missions.scenario import scenario_from_dict
 from missions.track_metrics import estimate_error
@@ -29,11 +30,11 @@ def noisy_ugv_flight(track: bool):
 
     result = run_scenario(scenario, on_tick=planner)
     (name,) = result.logs
-    return result.logs[name], result.metrics[name]
+    return result.logs[name], result.metrics[name], result
 
 
-def test_the_runner_logs_the_estimate_and_the_truth_and_estimate_error_measures_them():
-    log, metrics = noisy_ugv_flight(track=True)
+def test_the_runner_logs_the_estimate_and_the_truth_and_estimate_error_measures_them(capsys):
+    log, metrics, result = noisy_ugv_flight(track=True)
     m = metrics["target"]
     assert m == estimate_error(log) and m["estimated"]
     # the filter against the last (±0.5 m) report carried forward: 0.24 m against 0.40 m (it is asked at
@@ -49,11 +50,16 @@ def test_the_runner_logs_the_estimate_and_the_truth_and_estimate_error_measures_
     assert log["tgt_true_x"][at] == pytest.approx(2.0) and log["tgt_true_y"][at] == pytest.approx(4.0, abs=0.01)
     coasting = log["tgt_age"] > 0.3
     assert t[coasting].min() == pytest.approx(6.3, abs=0.11) and t[coasting].max() < 7.25
+    print_summary(result)  # `quatstack run` says it
+    line = f"target filter vs truth: RMS {m['rms']:.3f} m (last report carried forward: {m['raw_rms']:.3f} m)"
+    assert line in capsys.readouterr().out
 
 
-def test_a_vehicle_whose_filter_never_ran_logs_no_target_columns():
-    log, metrics = noisy_ugv_flight(track=False)
+def test_a_vehicle_whose_filter_never_ran_logs_no_target_columns(capsys):
+    log, metrics, result = noisy_ugv_flight(track=False)
     assert "tgt_est_x" not in log and "target" not in metrics
+    print_summary(result)
+    assert "target filter" not in capsys.readouterr().out
     assert estimate_error(log) == {"estimated": False}
     assert estimate_error({"t": np.arange(3.0), **{k: np.full(3, math.nan) for k in (
         "tgt_est_x", "tgt_true_x")}}) == {"estimated": False}

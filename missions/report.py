@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 
 from missions.toss_metrics import summary_line
-from missions.track_metrics import target_line
+from missions.track_metrics import hopf_line, target_line
 
 
 def print_summary(result) -> None:
@@ -35,6 +35,8 @@ def print_summary(result) -> None:
                   f"{m['est_rms_attitude_error_deg']:.2f} deg (max {m['est_max_attitude_error_deg']:.2f} deg)")
         if m.get("target", {}).get("estimated"):  # its target filter (missions/track_metrics.py)
             print(f"    {target_line(m['target'])}")
+        if "hopf" in m:  # HOPF_TRACK's goals (missions/track_metrics.py, docs/TRACKING.md)
+            print(f"    {hopf_line(m['hopf'])}")
     fleet = next(iter(result.metrics.values()), {}).get("fleet")
     if fleet:  # a FORMATION fleet (missions/fleet_metrics.py): the same for every vehicle
         print(f"  fleet: {fleet_line(fleet)}")

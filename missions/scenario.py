@@ -114,7 +114,8 @@ FLIGHT_VEHICLE_SCHEMA = {
     "commands": ListOf(Table({
         "at": Field(float, unit="s", min=0.0, doc="flight time the command is sent"),
         "command": Field(int, min=0, max=65535, doc="MAV_CMD id, one a mode answers (31011 MAV_CMD_USER_2: "
-                         "a formation target, 31012 MAV_CMD_USER_3: declared faulty; docs/mavlink.md)"),
+                         "a formation target, 31012 MAV_CMD_USER_3: declared faulty, 31013 MAV_CMD_USER_4: "
+                         "Hopf centre, 31014 MAV_CMD_USER_5: Hopf land; docs/mavlink.md)"),
         "params": Field(("upto", 7), default=(), doc="param1..param7 (those not given: unset, NaN)"),
         "frame": Field(int, default=1, min=0, max=21, doc="MAV_FRAME of param5..7 as in COMMAND_INT "
                        "(1 MAV_FRAME_LOCAL_NED: x north, y east, z down, m; 0 / 5 global AMSL, 3 / 6 relative)"),

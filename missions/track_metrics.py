@@ -4,6 +4,7 @@
     target_line(m)        it in one line (`quatstack run`'s summary)
     hopf_metrics(log, params, command_results)   HOPF_TRACK (§5.1): the circle about the target's truth,
                           the stages against their commands, the landing on the target
+    hopf_line(h)          it in one line (`quatstack run`'s summary)
 
 The in-process runner logs, for a vehicle whose target filter tracked a simulated ground target,
 per control tick: the truth (`tgt_true_x`, `_y`, `_vx`, `_vy`), the filter's estimate at that
@@ -158,3 +159,15 @@ def _landing(log: dict, times: dict) -> dict:
         out["touchdown_t"] = float(t[j])
         out["touchdown_error"] = float(np.hypot(*offset[j]))
     return out
+
+
+def hopf_line(h: dict) -> str:
+    """hopf_metrics's figures as `quatstack run` prints them."""
+    c, landing = h.get("circle"), h.get("landing", {})
+    circle = (f"circle {c['radius_mean']:.3f} m ({c['radius_min']:.2f}-{c['radius_max']:.2f}) at {c['rate']:.3f} rad/s, "
+              f"{c['height_mean']:.2f} m high" if c else "no circle measured")
+    stages = " -> ".join(str(s) for s in h.get("stages", {}))
+    delays = ", ".join(f"{k} {v:.2f} s" for k, v in h.get("stage_delays", {}).items())
+    where = (f"landed {landing['touchdown_error']:.3f} m from the target" if landing.get("landed")
+             else "not landed")
+    return f"Hopf: {circle}; stages {stages}" + (f" ({delays} after the commands)" if delays else "") + f"; {where}"

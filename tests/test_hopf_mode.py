@@ -12,6 +12,7 @@ import pytest
 from companion.modes.hopf_track import HOPF_MAIN, MAV_CMD_USER_4, MAV_CMD_USER_5
 from missions.runner import run_scenario
 from missions.scenario import resolve_scenario_path, scenario_from_dict
+from missions.track_metrics import hopf_line
 from vocabulary.toml_schema import read_toml
 
 APPROACH, CIRCLE, CENTRE, LAND, LANDED = range(5)
@@ -54,6 +55,7 @@ def test_static_ugv_two_stage_circle_then_land_from_the_circle_10_s_after_the_co
     assert hopf["stage_delays"]["land"] == pytest.approx(10.0, abs=0.01)
     landing = hopf["landing"]
     assert landing["landed"] and landing["contact_error"] < 0.10 and landing["touchdown_error"] < 0.10
+    assert hopf_line(hopf).startswith("Hopf: circle 1.0") and "(land 10.00 s after the commands)" in hopf_line(hopf)
     log = result.logs["drone"]
     assert math.isnan(log["ref_p_x"][-1])  # motors off at the end: disarmed after the touchdown
     during = (log["t"] > hopf["stages"][LAND]) & (log["t"] < hopf["stages"][LAND] + 1.5)

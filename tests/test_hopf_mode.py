@@ -197,3 +197,22 @@ def test_a_mission_item_do_set_mode_16_starts_hopf_track():
     assert modes[:3] == ["DISARMED", "MISSION", "HOPF_TRACK"]
     assert v.modes["HOPF_TRACK"].stage == CIRCLE
     assert abs(np.mean(radii[-500:]) - 1.0) < 0.05
+
+
+def test_a_target_lost_holds_the_drone_and_heard_again_it_starts_over():
+    """The UGV's reports stop from 12 to 16 s: the filter coasts TGT_TOUT (2 s), then the target is lost and
+    the drone holds where it is; heard again, the mode approaches it afresh and circles it again."""
+    seen = {}
+    result = run_scenario(scenario("hopf_static", commands=[], target={"report_dropouts": [[12.0, 16.0]]},
+                                   duration=30.0, metrics={"start": 0.0}),
+                          on_tick=lambda t, pilots: seen.setdefault("pilot", pilots[0]))
+    texts = [e.text for e in seen["pilot"].vehicle.ctx.events if e.kind == "text"]
+    assert texts[:5] == ["Hopf: approaching the target", "Hopf: lifting and circling", "Hopf: target lost, holding",
+                         "Hopf: approaching the target", "Hopf: lifting and circling"]
+    log = result.logs["drone"]
+    t = log["t"]
+    held = (t > 14.2) & (t < 16.0)
+    assert np.ptp(log["p_x"][held]) < 0.3 and np.ptp(log["p_y"][held]) < 0.3  # stopped, not circling
+    last = t > 25.0
+    r = np.hypot(log["p_x"][last] - 2.0, log["p_y"][last] - 1.0)
+    assert np.all(np.abs(r - 1.0) < 0.05)  # circling the UGV again

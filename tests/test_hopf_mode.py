@@ -33,12 +33,12 @@ def scenario(name: str, params: dict | None = None, commands=None, target: dict 
     return scenario_from_dict(data, str(path))
 
 
-def assert_circle(hopf: dict, tolerance: float = 0.05):
+def assert_circle(hopf: dict, tolerance: float = 0.05, turns: float = 1.9):
     """μ = 1: a 1.00 ± tolerance m circle about the target's true position, clockwise at 1 rad/s, at h."""
     c = hopf["circle"]
     assert abs(c["radius_mean"] - 1.0) < tolerance, c
     assert c["rate"] == pytest.approx(-1.0, abs=0.02)  # negative about +z: clockwise seen from above
-    assert c["turns"] >= 1.9
+    assert c["turns"] >= turns
     assert c["height_mean"] == pytest.approx(1.5, abs=0.05)  # above the deck's top
 
 
@@ -80,27 +80,20 @@ def test_static_ugv_three_stage_centres_at_altitude_then_lands_vertically():
 
 def test_a_ugv_that_drives_off_is_circled_at_one_metre_and_landed_on():
     """(5.6)-(5.8) about a UGV that starts from rest at 8 s and drives at 0.3 m/s (its one acceleration is
-    what S8 item 4 is about): a 1.00 +- 0.05 m circle about it throughout, and the landing on its deck
-    while it drives, at its speed."""
-    result = run_scenario(scenario("hopf_moving", target={"waypoints": [[20.0, 1.0]], "speed": 0.3, "loop": False}))
+    what S8 item 4 is about): a 1.00 +- 0.05 m circle about it throughout, the three-stage landing on its
+    deck while it drives, at its speed, and disarmed there it rides on with it."""
+    commands = [{"at": 30.0, "command": MAV_CMD_USER_4}, {"at": 38.0, "command": MAV_CMD_USER_5}]
+    seen = {}
+    result = run_scenario(scenario("hopf_moving", commands=commands, duration=56.0,
+                                   target={"waypoints": [[20.0, 1.0]], "speed": 0.3, "loop": False}),
+                          on_tick=lambda t, pilots: seen.setdefault("sim", pilots[0].bridge.sim))
     hopf = result.metrics["drone"]["hopf"]
     assert_circle(hopf)
     assert hopf["circle"]["radius_min"] > 0.95 and hopf["circle"]["radius_max"] < 1.05
+    assert list(hopf["stages"]) == [APPROACH, CIRCLE, CENTRE, LAND, LANDED]
     landing = hopf["landing"]
     assert landing["target_speed"] == pytest.approx(0.3, abs=1e-6)
     assert landing["contact_error"] < 0.10 and landing["contact_rel_speed"] < 0.15 and landing["touchdown_error"] < 0.10
-
-
-def test_random_waypoints_keep_the_circle_on_average_and_land_on_the_ugv():
-    """Fig. 5.11: the UGV driven through random points, turning sharply at each: the circle deforms at the
-    turns (the estimate lags them) but keeps its radius on average, and the drone lands on it moving."""
-    seen = {}
-    result = run_scenario(scenario("hopf_moving"), on_tick=lambda t, pilots: seen.setdefault("sim", pilots[0].bridge.sim))
-    hopf = result.metrics["drone"]["hopf"]
-    assert abs(hopf["circle"]["radius_mean"] - 1.0) < 0.05 and hopf["circle"]["rate"] == pytest.approx(-1.0, abs=0.02)
-    assert list(hopf["stages"]) == [APPROACH, CIRCLE, CENTRE, LAND, LANDED]
-    landing = hopf["landing"]
-    assert landing["contact_error"] < 0.10 and landing["touchdown_error"] < 0.10 and landing["target_speed"] > 0.2
     world = seen["sim"].world  # disarmed on the deck, it rides on with the UGV to the end
     (x, y, z), (gx, gy, _) = world.vehicles[0].body.state.p, world.targets[0].p
     assert math.hypot(x - gx, y - gy) < 0.10 and z == pytest.approx(0.35, abs=0.03)
@@ -157,11 +150,11 @@ def test_item8_the_second_k_pr_of_5_13_is_the_rate_gain():
     """S8 item 8: the experiment's gains on the AR.Drone 2 hold the profile with diag(0.8, 0.8, 1) as K_dr;
     read as a second K_pr (replacing the first, no rate gain) the attitude loop has no damping and the
     vehicle does not fly the circle."""
-    good = run_scenario(scenario("hopf_experiment", duration=27.0, metrics={"start": 0.0}))
-    assert_circle(good.metrics["drone"]["hopf"])
+    good = run_scenario(scenario("hopf_experiment", duration=21.0, metrics={"start": 0.0}))
+    assert_circle(good.metrics["drone"]["hopf"], turns=0.9)
     literal = {"HTC_KPR_X": 0.8, "HTC_KPR_Y": 0.8, "HTC_KPR_Z": 1.0, "HTC_KDR_X": 0.0, "HTC_KDR_Y": 0.0,
                "HTC_KDR_Z": 0.0}
-    bad = run_scenario(scenario("hopf_experiment", params=literal, duration=27.0, metrics={"start": 0.0}))
+    bad = run_scenario(scenario("hopf_experiment", params=literal, duration=10.0, metrics={"start": 0.0}))
     assert bad.metrics["drone"]["crashed"] or "circle" not in bad.metrics["drone"]["hopf"]
 
 

@@ -22,17 +22,27 @@ SET_MESSAGE_INTERVAL, LOCAL_POSITION_NED = 511, 32
 UGV_NED = (2.0, -1.0)  # the scenario's UGV at thesis (2, 1): north 2, east -1
 
 
-def gcs_process(port: int, *words: str) -> tuple[int, str, str]:
-    """`quatstack gcs --connect udpin:127.0.0.1:PORT ...` run to its end: (status, stdout, stderr)."""
-    done = subprocess.run([sys.executable, "-m", "missions.cli", "gcs", "--connect", f"udpin:127.0.0.1:{port}",
-                           "--timeout", "20", *words], capture_output=True, text=True, timeout=60)
-    return done.returncode, done.stdout, done.stderr
+def gcs_process(gcs: Station, port: int, *words: str) -> tuple[int, str, str]:
+    """`quatstack gcs --connect udpin:127.0.0.1:PORT ...` (another terminal) run to its end while the ground
+    station keeps listening (a station that stops reading loses what the vehicle says meanwhile):
+    (status, stdout, stderr)."""
+    other = subprocess.Popen([sys.executable, "-m", "missions.cli", "gcs", "--connect", f"udpin:127.0.0.1:{port}",
+                              "--timeout", "20", *words], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        gcs.wait_until(lambda: other.poll() is not None, 60.0, f"quatstack gcs {' '.join(words)} answered")
+    finally:
+        other.kill()
+    out, err = other.communicate()
+    return other.returncode, out, err
 
 
 def test_a_ground_station_flies_the_three_stage_ending_over_processes(tmp_path):
     text = resolve_scenario_path("hopf_static").read_text()
     scenario = tmp_path / "hopf_gcs.toml"
-    scenario.write_text(text.split("[[vehicles.commands]]")[0])  # the stage commands come from the GCS here
+    text = text.split("[[vehicles.commands]]")[0]  # the stage commands come from the GCS here
+    text = text.replace("params = { HOPF_DECK_Z = 0.25 }", "params = { HOPF_DECK_Z = 0.25, HOPF_DELAY = 3.0 }")
+    assert "HOPF_DELAY = 3.0" in text  # each stage 3 s after its command: a shorter flight (10 s: the in-process tests)
+    scenario.write_text(text)
     second = free_udp_port()
     with Launch(scenario, gcs_port=None, api_base=None, sim_base=0, state_root=tmp_path / "state",
                 extra_links=[f"udpout:127.0.0.1:{second}"], armband=False) as launch:
@@ -45,24 +55,25 @@ def test_a_ground_station_flies_the_three_stage_ending_over_processes(tmp_path):
             gcs.wait_until(lambda: gcs.said("Hopf: lifting and circling"), 30.0, "the generator started")
             gcs.wait_until(lambda: len([r for r in gcs.named("HOPF_R") if abs(r - 1.0) < 0.06]) > 20, 60.0,
                            "circling at 1 m")
-            status, out, err = gcs_process(second, "hopf", "centre")
+            status, out, err = gcs_process(gcs, second, "hopf", "centre")
             assert status == 0 and "centre accepted" in out, err
             gcs.wait_until(lambda: gcs.said("Hopf: centring at altitude"), 60.0, "the centring stage")
-            status, out, err = gcs_process(second, "hopf", "land")
+            status, out, err = gcs_process(gcs, second, "hopf", "land")
             assert status == 0 and "land accepted" in out, err
             gcs.wait_until(lambda: gcs.said("Hopf: landed"), 60.0, "the touchdown")
             gcs.wait_until(lambda: not gcs.state.armed, 30.0, "disarmed after the touchdown")
-            status, _, err = gcs_process(second, "hopf", "land")  # not in HOPF_TRACK any more: refused
+            status, _, err = gcs_process(gcs, second, "hopf", "land")  # not in HOPF_TRACK any more: refused
             assert status == 1 and "Hopf denied: not in HOPF_TRACK" in err, err
             assert launch.alive(), launch.exited()
     texts = gcs.state.statustexts
     said = [next(i for i, t in enumerate(texts) if words in t)
-            for words in ("Hopf: approaching the target", "Hopf: lifting and circling", "Hopf: centring at altitude",
-                          "Hopf: landing on the target", "Hopf: landed")]
+            for words in ("Hopf: approaching the target", "Hopf: lifting and circling", "Hopf: centring at T_F1",
+                          "Hopf: centring at altitude", "Hopf: landing at T_F2", "Hopf: landing on the target",
+                          "Hopf: landed")]
     assert said == sorted(said), texts
     stages = gcs.named("HOPF_STAGE")
-    assert [s for i, s in enumerate(stages) if i == 0 or s != stages[i - 1]][:5] == [0, 1, 2, 3, 4] or \
-        sorted(set(stages)) == [0, 1, 2, 3]  # the last value may be sent just before the mode hands over
+    changes = [s for i, s in enumerate(stages) if i == 0 or s != stages[i - 1]]
+    assert changes[:4] == [0, 1, 2, 3] and changes[4:] in ([], [4])  # 4 only if sent before the mode handed over
     last = gcs.of_type("LOCAL_POSITION_NED")[-1]
     assert math.hypot(last.x - UGV_NED[0], last.y - UGV_NED[1]) < 0.10  # landed on the UGV
     assert 0.25 < -last.z < 0.45  # on its deck (0.25 m high; the legs 0.1 m)

@@ -13,6 +13,7 @@ from companion.modes.idle import Disarmed, GroundIdle
 from companion.modes.land import Land
 from companion.modes.mission import MissionMode
 from companion.modes.orbit import Orbit
+from companion.modes.orbit_pair import OrbitPair
 from companion.modes.rtl import ReturnToLaunch
 from companion.modes.takeoff import Takeoff
 from companion.modes.throw import Throw
@@ -33,4 +34,5 @@ MODES = (
     Throw,
     Gesture,
     Formation,
+    OrbitPair,
 )

@@ -39,6 +39,12 @@ PSO_PARAMS = [
 PARAMS = FLEET_COST_PARAMS + PSO_PARAMS
 
 
+def pso_settings(p) -> PsoSettings:
+    """The swarm of the PSO_* values in p (shared by every PSO planner: FORMATION's, ORBIT_PAIR's)."""
+    return PsoSettings(particles=p["PSO_PARTICLES"], iterations=p["PSO_ITERS"], inertia=p["PSO_W"],
+                       c1=p["PSO_C1"], c2=p["PSO_C2"], vmax=p["PSO_VMAX"])
+
+
 class PsoPlanner(Planner):
     NAME = "pso"
     PARAMS = PARAMS
@@ -63,10 +69,7 @@ class PsoPlanner(Planner):
         if snapshot != self._snapshot:
             p = own_param_set(PARAMS, dict(zip(given, snapshot)))
             self._snapshot = snapshot
-            self._cached = (CostSettings.from_params(p),
-                            PsoSettings(particles=p["PSO_PARTICLES"], iterations=p["PSO_ITERS"],
-                                        inertia=p["PSO_W"], c1=p["PSO_C1"], c2=p["PSO_C2"], vmax=p["PSO_VMAX"]),
-                            p["PSO_SEED"])
+            self._cached = (CostSettings.from_params(p), pso_settings(p), p["PSO_SEED"])
         return self._cached
 
     def plan(self, t: float, own: AgentView, neighbours: list[AgentView], target: Vec3) -> Vec3:

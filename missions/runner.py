@@ -18,7 +18,10 @@ station's COMMAND_INT would be when the flight clock passes their `at` (`Pilot.c
 keeps what each answered).
 
 A fleet of FORMATION vehicles also gets the fleet metrics of missions/fleet_metrics.py, the same for
-every vehicle under `fleet` (around the first ground target, from the time all of them plan).
+every vehicle under `fleet` (around the first ground target, from the time all of them plan); a
+fleet of ORBIT_PAIR vehicles the orbit metrics of missions/track_metrics.py under `orbit` (around
+the first ground target's true track, the steady state from `[metrics] start`, each shove a
+disturbance).
 
 A vehicle thrown by a simulated hand also gets the toss metrics of missions/toss_metrics.py
 (docs/TOSS.md).
@@ -57,6 +60,8 @@ from missions.fleet_metrics import fleet_metrics, fleet_series, formation_goal, 
 from missions.metrics import flight_metrics
 from missions.peer_channel import PeerChannel, own_reports
 from missions.toss_metrics import toss_metrics
+from companion.planners.orbit_cost import OrbitSettings
+from missions.track_metrics import OrbitGoal, orbit_metrics, orbit_series
 from missions.scenario import Scenario, VehicleSpec
 from sitl.airframe import Airframe
 from sitl.body import G, RigidState
@@ -199,10 +204,11 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
     clock = time.perf_counter
     stopped = None
     fleet = [i for i, spec in enumerate(scenario.vehicles) if spec.mode == "FORMATION"]
+    orbit = [i for i, spec in enumerate(scenario.vehicles) if spec.mode == "ORBIT_PAIR"]
     target_track = []  # the first ground target, where a formation flies around it
     for tick in range(ticks + 1):
         t = world.t
-        if len(fleet) > 1 and world.targets:
+        if (len(fleet) > 1 or len(orbit) > 1) and world.targets:
             target_track.append(world.targets[0].p)
         if on_tick is not None:
             on_tick(t, pilots)
@@ -252,6 +258,11 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
                                        np.array(target_track))
         for m in metrics.values():
             m["fleet"] = formation
+    if len(orbit) > 1 and target_track:
+        circling = _orbit_metrics(scenario, [pilots[i] for i in orbit], [logs[world.vehicles[i].name] for i in orbit],
+                                  np.array(target_track))
+        for m in metrics.values():
+            m["orbit"] = circling
     return RunResult(scenario, logs, metrics, events, wall, world.t)
 
 
@@ -266,6 +277,24 @@ def _formation_metrics(pilots: list, logs: list, target_track: np.ndarray) -> di
     velocities = np.stack([np.stack([log["v_x"], log["v_y"]], axis=-1) for log in logs], axis=1)
     goal = formation_goal(pilots[0].vehicle.params.values, len(pilots), start)
     return {"planned": True, **fleet_metrics(fleet_series(t, positions, target_track[:len(t)]), goal, velocities)}
+
+
+def _orbit_metrics(scenario: Scenario, pilots: list, logs: list, target_track: np.ndarray) -> dict:
+    """The ORBIT_PAIR vehicles' orbit metrics (missions/track_metrics.py), from the time all of them
+    plan; {"planned": False} if some never did."""
+    t = logs[0]["t"]
+    start = planning_start(t, [log["tm_ORB_DTGT"] for log in logs])
+    if start is None:
+        return {"planned": False}
+    positions = np.stack([np.stack([log["p_x"], log["p_y"]], axis=-1) for log in logs], axis=1)
+    headings = np.stack([np.arctan2(2.0 * (log["q_w"] * log["q_z"] + log["q_x"] * log["q_y"]),
+                                    1.0 - 2.0 * (log["q_y"] ** 2 + log["q_z"] ** 2)) for log in logs], axis=1)
+    settings = OrbitSettings.from_params(pilots[0].vehicle.params)
+    goal = OrbitGoal(settings.d_target, settings.spacing(len(logs)), len(logs), settings.safety, start,
+                     max(start, scenario.metrics_start))
+    shoves = [(s["start"], s["start"] + s["duration"]) for s in scenario.shoves]
+    series = orbit_series(t, positions, headings, target_track[:len(t)])
+    return {"planned": True, **orbit_metrics(series, goal, shoves)}
 
 
 def is_thrown(spec) -> bool:

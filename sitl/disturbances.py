@@ -66,19 +66,34 @@ class Impulse:
 
 @dataclass
 class Shove:
+    """A vehicle moved by `displacement` over `duration`. frame "world": (x, y, z) of the world;
+    "path": (along, left, up) of the vehicle's horizontal velocity when the shove starts (a vehicle
+    pulled against or along its path; a vehicle at rest counts as heading along world x)."""
     vehicle: int
     start: float
     displacement: tuple
     duration: float = 0.0
+    frame: str = "world"
     _done: float = field(default=0.0, repr=False)  # fraction already applied
 
-    def increment(self, t: float, dt: float):
-        """Displacement to add during the step [t, t + dt), or None."""
+    def increment(self, t: float, dt: float, velocity=(0.0, 0.0, 0.0)):
+        """Displacement to add during the step [t, t + dt), or None; `velocity`: the vehicle's now."""
         if self._done >= 1.0 or t + dt <= self.start:
             return None
+        if self.frame == "path":
+            self.displacement, self.frame = _along_path(self.displacement, velocity), "world"
         if self.duration <= 0.0:
             frac = 1.0
         else:
             frac = min(1.0, (t + dt - self.start) / self.duration) - self._done
         self._done += frac
         return tuple(frac * d for d in self.displacement)
+
+
+def _along_path(displacement, velocity) -> tuple:
+    """(along, left, up) in the frame of the horizontal velocity, as world (x, y, z)."""
+    vx, vy = velocity[0], velocity[1]
+    speed = math.hypot(vx, vy)
+    ux, uy = (vx / speed, vy / speed) if speed > 1e-6 else (1.0, 0.0)
+    along, left, up = displacement
+    return (along * ux - left * uy, along * uy + left * ux, up)

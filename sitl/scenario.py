@@ -155,6 +155,9 @@ SCENARIO_SCHEMA = {
         "start": Field(float, unit="s", min=0.0, doc="start time"),
         "displacement": Field(("vec", 3), unit="m", doc="how far the vehicle is moved"),
         "duration": Field(float, default=0.0, unit="s", min=0.0, doc="over how long (0: at once)"),
+        "frame": Field(str, default="world", choices=("world", "path"),
+                       doc="displacement in world (x, y, z), or path: (along, left, up) of the vehicle's "
+                           "horizontal velocity when the shove starts"),
     }), doc="position shoves ('pulled by hand')"),
     "targets": ListOf(Table({
         "name": Field(str, default="ugv", doc="label"),

@@ -162,7 +162,7 @@ class World:
         body.step(dt, vehicle.commands, wind, force, torque)
         for shove in self.shoves:
             if shove.vehicle == i:
-                delta = shove.increment(t, dt)
+                delta = shove.increment(t, dt, body.state.v)
                 if delta is not None:
                     s = body.state
                     s.p = (s.p[0] + delta[0], s.p[1] + delta[1], s.p[2] + delta[2])

@@ -53,7 +53,7 @@ ORBIT_COST_PARAMS = [
           min=0.01, max=100.0),
     Param("ORB_SAFETY", 0.5, "m", "orbit: safety separation c of (5.15) (not given in §5.2: §4.2's c)",
           min=0.0, max=10.0),
-    Param("ORB_OMEGA", 0.25, "m", "orbit: ω_d of (5.18), the tangential step per planning step (a length: "
+    Param("ORB_OMEGA", 0.15, "m", "orbit: ω_d of (5.18), the tangential step per planning step (a length: "
           "docs/thesis.md S9 item 1); > 0 clockwise seen from above", min=-5.0, max=5.0),
     Param("ORB_RATE", 0.0, "rad/s", "orbit: ω_d as the rate a point moved by h* each ORB_DT turns at, ω_d = "
           "rate ORB_DT d_iT (S9 item 1); 0: ORB_OMEGA is used", min=-20.0, max=20.0),
@@ -71,7 +71,7 @@ class OrbitSettings:
     rho: float = 5.0
     gamma: float = 0.4
     safety: float = 0.5
-    omega: float = 0.25  # m per planning step
+    omega: float = 0.15  # m per planning step
     rate: float = 0.0  # rad/s; 0: omega is used
     h_max: float = 0.5
     h_literal: bool = False

@@ -1,0 +1,140 @@
+"""Tracking metrics (§5; docs/TRACKING.md). Pure: arrays in, numbers out.
+
+ORBIT_PAIR (§5.2), from the ground truth of a flight:
+
+    series = orbit_series(t, positions, headings, target)     # distances, phase, fronts over time
+    metrics = orbit_metrics(series, goal, disturbances)       # steady state, recovery, separation
+
+positions (T, n, 2 or 3) of the n drones, headings (T, n) their fronts (rad, the yaw of body x),
+target (T, 2 or 3) the target's true track. Each drone's circle neighbour is the next drone
+clockwise about the target (seen from above); with e = distance − desired:
+- steady_*: over [goal.settle, the first disturbance or the end]: the largest |e| to the target
+  (d_iT) and between neighbours (d_ij), the largest phase error |gap − 360°/n|, the largest angle
+  between a front and its bearing to the target, the mean turning rate (rad/s, > 0 clockwise);
+  steady_ok when all four are inside the goal's tolerances.
+- converge_time_s: from goal.start, when every error entered its tolerance for good (until the
+  first disturbance or the end; None if never).
+- min_separation_m: the closest pair from goal.start on; safety_violated below goal.safety.
+- disturbances: for each (start, end) of a shove, recovery_s from its end until every error is in
+  its tolerance for good (until the next shove or the end; None if never) and that window's
+  min_separation_m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, slots=True)
+class OrbitGoal:
+    d_target: float = 1.5  # m, d_iT^d
+    d_agents: float = 3.0  # m, d_ij^d of circle neighbours
+    drones: int = 2
+    safety: float = 0.5  # m, c
+    start: float = 0.0  # s, when every drone plans
+    settle: float = 0.0  # s, the steady state from here
+    tol_target: float = 0.1  # m
+    tol_agents: float = 0.1  # m
+    tol_phase: float = 10.0  # deg
+    tol_bearing: float = 5.0  # deg
+
+    @property
+    def phase(self) -> float:
+        return 360.0 / self.drones
+
+
+@dataclass(frozen=True, slots=True)
+class OrbitSeries:
+    t: np.ndarray  # (T,)
+    to_target: np.ndarray  # (T, n) d_iT
+    to_next: np.ndarray  # (T, n) distance to the next drone clockwise
+    gap: np.ndarray  # (T, n) deg about the target to the next drone clockwise
+    bearing_error: np.ndarray  # (T, n) deg, front vs the direction to the target
+    rate: np.ndarray  # (T, n) rad/s about the target, > 0 clockwise
+    closest: np.ndarray  # (T,) the closest pair
+
+
+def _wrap(a):
+    return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def orbit_series(t, positions, headings, target) -> OrbitSeries:
+    t = np.asarray(t, dtype=float)
+    p = np.asarray(positions, dtype=float)[..., :2]
+    goal = np.asarray(target, dtype=float)[..., :2]
+    goal = np.broadcast_to(goal, (len(t), 2)) if goal.ndim == 1 else goal
+    if p.ndim != 3 or p.shape[1] < 2:
+        raise ValueError(f"orbit metrics: positions must be (T, n >= 2, 2 or 3), got {p.shape}")
+    rel = p - goal[:, None, :]
+    to_target = np.hypot(rel[..., 0], rel[..., 1])
+    angle = np.arctan2(rel[..., 1], rel[..., 0])  # (T, n) bearing of each drone about the target
+    n = p.shape[1]
+    behind = (angle[:, :, None] - angle[:, None, :]) % (2.0 * np.pi)  # [k, j]: clockwise from k to j
+    behind[:, np.arange(n), np.arange(n)] = np.inf
+    nxt = behind.argmin(axis=2)
+    gap = np.degrees(np.take_along_axis(behind, nxt[..., None], axis=2)[..., 0])
+    other = np.take_along_axis(p, nxt[..., None].repeat(2, axis=2), axis=1)
+    to_next = np.hypot(*(other - p).transpose(2, 0, 1))
+    look = np.arctan2(-rel[..., 1], -rel[..., 0])
+    bearing_error = np.degrees(np.abs(_wrap(np.asarray(headings, dtype=float) - look)))
+    unwrapped = np.unwrap(angle, axis=0)
+    rate = -np.gradient(unwrapped, t, axis=0) if len(t) > 1 else np.zeros_like(angle)
+    pairs = [np.hypot(*(p[:, i] - p[:, j]).T) for i in range(n) for j in range(i)]
+    return OrbitSeries(t, to_target, to_next, gap, bearing_error, rate, np.min(pairs, axis=0))
+
+
+def _inside(series: OrbitSeries, goal: OrbitGoal, bearing: bool = False) -> np.ndarray:
+    """(T,) every error inside its tolerance (and the fronts too when `bearing`)."""
+    ok = np.all(np.abs(series.to_target - goal.d_target) <= goal.tol_target, axis=1)
+    ok &= np.all(np.abs(series.to_next - goal.d_agents) <= goal.tol_agents, axis=1)
+    ok &= np.all(np.abs(series.gap - goal.phase) <= goal.tol_phase, axis=1)
+    if bearing:
+        ok &= np.all(series.bearing_error <= goal.tol_bearing, axis=1)
+    return ok
+
+
+def _settled_from(t: np.ndarray, ok: np.ndarray, lo: float, hi: float) -> float | None:
+    """The time in [lo, hi] after which `ok` holds to hi, or None."""
+    window = (t >= lo) & (t <= hi)
+    if not np.any(window) or not ok[window][-1]:
+        return None
+    times, flags = t[window], ok[window]
+    bad = np.flatnonzero(~flags)
+    return float(times[0] if len(bad) == 0 else times[bad[-1] + 1])
+
+
+def orbit_metrics(series: OrbitSeries, goal: OrbitGoal, disturbances=()) -> dict:
+    t = series.t
+    shoves = sorted((float(a), float(b)) for a, b in disturbances)
+    first = shoves[0][0] if shoves else float(t[-1])
+    ok = _inside(series, goal)
+    steady = (t >= goal.settle) & (t <= first)
+    out: dict = {"drones": goal.drones, "d_target": goal.d_target, "d_agents": goal.d_agents, "phase": goal.phase}
+    if np.any(steady):
+        out["steady_target_err_m"] = float(np.max(np.abs(series.to_target[steady] - goal.d_target)))
+        out["steady_agents_err_m"] = float(np.max(np.abs(series.to_next[steady] - goal.d_agents)))
+        out["steady_phase_err_deg"] = float(np.max(np.abs(series.gap[steady] - goal.phase)))
+        out["steady_bearing_max_deg"] = float(np.max(series.bearing_error[steady]))
+        out["steady_bearing_rms_deg"] = float(np.sqrt(np.mean(series.bearing_error[steady] ** 2)))
+        out["steady_rate_rad_s"] = float(np.mean(series.rate[steady]))
+        out["steady_ok"] = bool(out["steady_target_err_m"] <= goal.tol_target
+                                and out["steady_agents_err_m"] <= goal.tol_agents
+                                and out["steady_phase_err_deg"] <= goal.tol_phase
+                                and out["steady_bearing_max_deg"] <= goal.tol_bearing)
+    settled = _settled_from(t, ok, goal.start, first)
+    out["converge_time_s"] = None if settled is None else settled - goal.start
+    after = t >= goal.start
+    out["min_separation_m"] = float(np.min(series.closest[after])) if np.any(after) else math.nan
+    out["safety_violated"] = bool(out["min_separation_m"] < goal.safety)
+    rows = []
+    for k, (a, b) in enumerate(shoves):
+        until = shoves[k + 1][0] if k + 1 < len(shoves) else float(t[-1])
+        back = _settled_from(t, ok, b, until)
+        window = (t >= a) & (t <= until)
+        rows.append({"start": a, "end": b, "recovery_s": None if back is None else back - b,
+                     "min_separation_m": float(np.min(series.closest[window]))})
+    out["disturbances"] = rows
+    return out

@@ -23,8 +23,9 @@ bounded.py) is exactly that law for this reference (e_p = [−h*, p_z − z_d], 
 Telemetry: ORB_DTGT distance to the target (m), ORB_DPEER to the nearest peer (m), ORB_PHASE the
 angle about the target to the nearest neighbour on the circle (deg; 180 for a pair opposite each
 other), ORB_BEAR the angle between the front and the bearing to the target (deg), ORB_OMEGA the rate
-it turns about the target (rad/s, > 0 clockwise seen from above, as ORB_OMEGA > 0 asks), ORB_NEIGH
-the peers heard, ORB_COST Λ_i at h*.
+it turns about the target (rad/s, > 0 clockwise seen from above, as ORB_OMEGA > 0 asks), ORB_WSTEP
+the step ω_i of (5.18) this plan took (m; ORB_OMEGA while in formation, less when it is off),
+ORB_NEIGH the peers heard, ORB_COST Λ_i at h*.
 """
 
 from __future__ import annotations
@@ -64,7 +65,8 @@ class OrbitPair(Mode):
     PX4 = (ORBIT_PAIR_MAIN, 0)
     SELECTABLE = True
     ENTER_ON_ARMING = True
-    TELEMETRY = ("ORB_DTGT", "ORB_DPEER", "ORB_PHASE", "ORB_BEAR", "ORB_OMEGA", "ORB_NEIGH", "ORB_COST")
+    TELEMETRY = ("ORB_DTGT", "ORB_DPEER", "ORB_PHASE", "ORB_BEAR", "ORB_OMEGA", "ORB_WSTEP", "ORB_NEIGH",
+                 "ORB_COST")
     PARAMS = [*MODE_PARAMS, *PLANNER_PARAMS]
 
     def __init__(self, ctx):
@@ -139,6 +141,7 @@ class OrbitPair(Mode):
         self.point = (state.p[0] + h[0], state.p[1] + h[1], self.z_d)  # (5.21)
         self.velocity = (h[0] / dt, h[1] / dt, 0.0) if ctx.params["ORB_VFF"] else (0.0, 0.0, 0.0)
         values["ORB_COST"] = step.cost
+        values["ORB_WSTEP"] = step.terms.omega
         values["ORB_DTGT"] = step.terms.distance_target
         here = bearing(target, state.p)
         gaps = [abs(_wrap(bearing(target, q) - here)) for q in peers]

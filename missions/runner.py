@@ -20,8 +20,8 @@ keeps what each answered).
 A fleet of FORMATION vehicles also gets the fleet metrics of missions/fleet_metrics.py, the same for
 every vehicle under `fleet` (around the first ground target, from the time all of them plan); a
 fleet of ORBIT_PAIR vehicles the orbit metrics of missions/track_metrics.py under `orbit` (around
-the first ground target's true track, the steady state from `[metrics] start`, each shove a
-disturbance).
+the first ground target's true track, the steady state from `[metrics] start`, each shove and
+each stretch the target drives a disturbance).
 
 A vehicle thrown by a simulated hand also gets the toss metrics of missions/toss_metrics.py
 (docs/TOSS.md).
@@ -292,9 +292,20 @@ def _orbit_metrics(scenario: Scenario, pilots: list, logs: list, target_track: n
     settings = OrbitSettings.from_params(pilots[0].vehicle.params)
     goal = OrbitGoal(settings.d_target, settings.spacing(len(logs)), len(logs), settings.safety, start,
                      max(start, scenario.metrics_start))
-    shoves = [(s["start"], s["start"] + s["duration"]) for s in scenario.shoves]
     series = orbit_series(t, positions, headings, target_track[:len(t)])
-    return {"planned": True, **orbit_metrics(series, goal, shoves)}
+    return {"planned": True, **orbit_metrics(series, goal, _disturbances(scenario))}
+
+
+def _disturbances(scenario: Scenario) -> list[tuple[float, float]]:
+    """(start, end) of every shove, and of every stretch the first ground target's `velocities`
+    drive it (the formation is disturbed while the target moves)."""
+    out = [(s["start"], s["start"] + s["duration"]) for s in scenario.shoves]
+    if scenario.targets:
+        rows = sorted(scenario.targets[0].get("velocities", ()))
+        for k, (t0, vx, vy) in enumerate(rows):
+            if vx or vy:
+                out.append((t0, rows[k + 1][0] if k + 1 < len(rows) else scenario.duration))
+    return out
 
 
 def is_thrown(spec) -> bool:

@@ -16,8 +16,8 @@ clockwise about the target (seen from above); with e = distance − desired:
   first disturbance or the end; None if never).
 - min_separation_m: the closest pair from goal.start on; safety_violated below goal.safety.
 - disturbances: for each (start, end) of a shove, recovery_s from its end until every error is in
-  its tolerance for good (until the next shove or the end; None if never) and that window's
-  min_separation_m.
+  its tolerance for good (until the next shove or the end; None if never), and over that window
+  min_separation_m and the largest errors to the target and in phase (how far it was thrown off).
 """
 
 from __future__ import annotations
@@ -135,6 +135,8 @@ def orbit_metrics(series: OrbitSeries, goal: OrbitGoal, disturbances=()) -> dict
         back = _settled_from(t, ok, b, until)
         window = (t >= a) & (t <= until)
         rows.append({"start": a, "end": b, "recovery_s": None if back is None else back - b,
-                     "min_separation_m": float(np.min(series.closest[window]))})
+                     "min_separation_m": float(np.min(series.closest[window])),
+                     "max_target_err_m": float(np.max(np.abs(series.to_target[window] - goal.d_target))),
+                     "max_phase_err_deg": float(np.max(np.abs(series.gap[window] - goal.phase)))})
     out["disturbances"] = rows
     return out

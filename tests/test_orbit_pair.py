@@ -1,0 +1,111 @@
+"""ORBIT_PAIR in-process (§5.2; docs/TRACKING.md "ORBIT_PAIR"): drones that hear each other only on
+the peer link and the UGV only from its broadcast, each planning its own part, flown by the bounded
+law through the one onboard tick; the goals measured on the ground truth (missions/track_metrics.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from companion.modes.orbit_pair import ORBIT_PAIR_MAIN, OrbitPair
+from companion.modes.registry import MODES
+from missions.runner import run_scenario
+from missions.scenario import resolve_scenario_path, scenario_from_dict
+from vocabulary.toml_schema import read_toml
+
+SAFETY = 0.5  # m, ORB_SAFETY
+
+
+def scenario(name: str, duration: float | None = None, params: dict | None = None, metrics_start=None):
+    path = resolve_scenario_path(name)
+    data = read_toml(path)
+    for v in data["vehicles"]:
+        v["params"] = {**v.get("params", {}), **(params or {})}
+    if duration is not None:
+        data["duration"] = duration
+    if metrics_start is not None:
+        data["metrics"] = {"start": metrics_start}
+    return scenario_from_dict(data, str(path))
+
+
+def orbit(result) -> dict:
+    return next(iter(result.metrics.values()))["orbit"]
+
+
+def test_orbit_pair_is_px4_mode_17_selectable_and_entered_on_arming():
+    assert OrbitPair in MODES
+    assert OrbitPair.PX4 == (ORBIT_PAIR_MAIN, 0) == (17, 0)
+    assert OrbitPair.SELECTABLE and OrbitPair.ENTER_ON_ARMING
+    assert all(len(name) <= 10 for name in OrbitPair.TELEMETRY)
+    assert all(len(p.name) <= 16 for p in OrbitPair.PARAMS)
+
+
+def test_a_pair_circles_a_static_ugv_opposite_each_other_fronts_on_it():
+    """§5.2.5.1 goals in steady state: d_ij = 3.0 ± 0.1 m, d_iT = 1.5 ± 0.1 m, 180 ± 10° apart, each
+    front within 5° of the target, turning clockwise; never closer than c."""
+    result = run_scenario(scenario("orbit_static", duration=30.0))
+    m = orbit(result)
+    assert m["planned"] and m["converge_time_s"] is not None
+    assert m["steady_target_err_m"] <= 0.1 and m["steady_agents_err_m"] <= 0.1, m
+    assert m["steady_phase_err_deg"] <= 10.0 and m["steady_bearing_max_deg"] <= 5.0, m
+    assert m["steady_rate_rad_s"] > 0.03, m  # clockwise, and turning
+    assert not m["safety_violated"]
+    for log in result.logs.values():  # what each drone itself reports agrees
+        late = log["t"] > 20.0
+        assert np.all(np.abs(log["tm_ORB_PHASE"][late] - 180.0) < 10.0)
+        assert np.all(log["tm_ORB_NEIGH"][late] == 1)
+        assert np.all(np.abs(log["p_z"][late] - 1.0) < 0.1)  # z_d = ORB_ALT
+
+
+def test_item4_the_printed_yaw_of_5_23_turns_the_front_away_from_the_target():
+    """S9 item 4 (S3 item 3): (5.23) as printed rotates χ_i onto e_x instead of e_x onto χ_i, so the
+    front points at the target's mirror image about x: the cameras lose the UGV while the circling
+    goes on unchanged. The canonical yaw keeps it within 5° (the test above)."""
+    m = orbit(run_scenario(scenario("orbit_static", duration=24.0, params={"ORB_YAW_LIT": 1}, metrics_start=8.0)))
+    assert m["steady_target_err_m"] <= 0.1 and m["steady_phase_err_deg"] <= 10.0
+    # the error is twice the drone's bearing about x (wrapped): a quarter turn on, the front looks away
+    assert m["steady_bearing_max_deg"] > 90.0 and m["steady_bearing_rms_deg"] > 20.0, m
+
+
+def test_circling_pauses_while_the_ugv_drives_and_resumes_once_the_formation_is_back():
+    """§5.2.5.2: while the UGV moves the formation is off, (5.18) shrinks the step along the circle
+    and the drones follow the UGV; once it stops they are back in formation within seconds and
+    circle at the full step again."""
+    result = run_scenario(scenario("orbit_moving"))
+    m = orbit(result)
+    omega_d = 0.15  # ORB_OMEGA
+    assert m["steady_ok"], m
+    for drive in m["disturbances"]:
+        assert drive["max_target_err_m"] > 0.15  # the UGV pulled the formation off
+        assert drive["recovery_s"] is not None and drive["recovery_s"] < 5.0, drive
+        assert drive["min_separation_m"] > SAFETY
+    for log in result.logs.values():
+        t, step = log["t"], log["tm_ORB_WSTEP"]
+        driving = ((t > 14.0) & (t < 20.0)) | ((t > 30.0) & (t < 36.0))
+        still = ((t > 25.0) & (t < 28.0)) | (t > 42.0)
+        assert np.mean(step[driving]) < 0.8 * omega_d
+        assert np.mean(step[still]) > 0.95 * omega_d
+
+
+def test_the_formation_recovers_from_each_hand_disturbance_of_5_2_5_3():
+    """a) drone 1 pulled 1 m against its path, b) drone 2 pushed 2 m against its path, c) drone 1
+    pulled 3 m along it: each time the formation is back within a few seconds and no pair came
+    closer than the safety distance."""
+    m = orbit(run_scenario(scenario("orbit_shoves")))
+    assert m["steady_ok"], m
+    assert [d["start"] for d in m["disturbances"]] == [15.0, 30.0, 45.0]
+    for shove in m["disturbances"]:
+        assert shove["max_target_err_m"] > 0.3 or shove["max_phase_err_deg"] > 20.0  # it was thrown off
+        assert shove["recovery_s"] is not None and shove["recovery_s"] < 8.0, shove
+        assert shove["min_separation_m"] > SAFETY
+
+
+@pytest.mark.parametrize("name, drones", [("orbit_ring", 4)])
+def test_n_drones_spread_evenly_on_one_circle(name, drones):
+    """Beyond the thesis: four drones, each with its two circle neighbours, 90 ± 10° apart, 2.12 m
+    from each neighbour, 1.5 m from the UGV, fronts on it."""
+    m = orbit(run_scenario(scenario(name, duration=30.0, metrics_start=18.0)))
+    assert m["drones"] == drones and m["phase"] == 90.0
+    assert m["d_agents"] == pytest.approx(2 * 1.5 * np.sin(np.pi / 4))
+    assert m["steady_ok"], m
+    assert not m["safety_violated"]

@@ -30,7 +30,8 @@ from __future__ import annotations
 
 import math
 
-from companion import armband, contacts, failsafe, health, landing_detector, level_calibration, local_frame, mission_items
+from companion import (armband, contacts, failsafe, health, landing_detector, level_calibration, local_frame,
+                       mission_items, target_estimate)
 from companion.control.base import Reference, VehicleModel, VehicleState
 from companion.health import sensors_ok
 from companion.loops import PLANNER_LOOP_PARAM, POSITION_LOOP_PARAM
@@ -48,7 +49,7 @@ from companion.reports import ACCEPTED, CommandResult, Event, Severity
 MAV_STATE_BOOT, MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY = 1, 3, 4, 5, 6
 
 _SHARED_PARAMS = (context.PARAMS + health.PARAMS + landing_detector.PARAMS + failsafe.PARAMS + mission_items.PARAMS
-                  + local_frame.PARAMS + contacts.PARAMS + level_calibration.PARAMS + armband.ARMBAND_PARAMS
+                  + local_frame.PARAMS + contacts.PARAMS + target_estimate.PARAMS + level_calibration.PARAMS + armband.ARMBAND_PARAMS
                   + [POSITION_LOOP_PARAM, PLANNER_LOOP_PARAM])
 
 
@@ -233,7 +234,7 @@ class Vehicle:
             p = self.frame.local_point(report.lat, report.lon, report.alt)
         if p is not None or report.kind is not None:
             self.contacts.heard(t, report.sysid, kind=report.kind, p=p, v=report.v if p is not None else None,
-                                status=report.status)
+                                status=report.status, follow=report.follow and p is not None)
 
     def feed(self, stream: str, now: float, sample) -> None:
         """A sample of an input stream (link clock): kept for the modes, and handed to the active

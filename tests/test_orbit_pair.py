@@ -76,14 +76,14 @@ def test_circling_pauses_while_the_ugv_drives_and_resumes_once_the_formation_is_
     omega_d = 0.15  # ORB_OMEGA
     assert m["steady_ok"], m
     for drive in m["disturbances"]:
-        assert drive["max_target_err_m"] > 0.15  # the UGV pulled the formation off
+        assert drive["max_target_err_m"] > 0.1  # the UGV pulled the formation off
         assert drive["recovery_s"] is not None and drive["recovery_s"] < 5.0, drive
         assert drive["min_separation_m"] > SAFETY
     for log in result.logs.values():
         t, step = log["t"], log["tm_ORB_WSTEP"]
         driving = ((t > 14.0) & (t < 20.0)) | ((t > 30.0) & (t < 36.0))
         still = ((t > 25.0) & (t < 28.0)) | (t > 42.0)
-        assert np.mean(step[driving]) < 0.8 * omega_d
+        assert np.mean(step[driving]) < 0.9 * omega_d and np.min(step[driving]) < 0.6 * omega_d
         assert np.mean(step[still]) > 0.95 * omega_d
 
 

@@ -7,8 +7,8 @@ it climbs to ORB_ALT above home first, as FORMATION does), or in the air.
 Each planning step (every ORB_DT s, the planner loop) it plans only from what the vehicle hears:
     own      its own estimate
     peers    every quadrotor heard (HEARTBEAT type 2) with a position at most ORB_PEER_TOUT s old
-    target   the lowest ground vehicle heard (HEARTBEAT type 10), its last report carried forward
-             at its reported velocity
+    target   the tracked ground target's estimate (ctx.target, companion/target_estimate.py: TGT_SYSID,
+             the Kalman filter's position and velocity predicted to the plan's time)
 and takes the step h_i* of companion/planners/orbit_planner.py ((5.16)-(5.20)); the reference is
 p_di = [p_i + h_i*, z_d] (5.21), z_d = ORB_ALT above home, held until the next step, with no
 velocity reference ((5.24) has none: docs/thesis.md S9 item 5; ORB_VFF 1 adds h*/ORB_DT as an
@@ -42,13 +42,13 @@ from companion.reference import yaw_look_at, yaw_quaternion
 from companion.reports import ACCEPTED, Severity
 
 ORBIT_PAIR_MAIN = 17  # PX4 custom main mode (13 THROW, 14 GESTURE, 15 FORMATION, 16 HOPF_TRACK)
-MAV_TYPE_QUADROTOR, MAV_TYPE_GROUND_ROVER = 2, 10
+MAV_TYPE_QUADROTOR = 2
 
 MODE_PARAMS = [
     Param("ORB_ALT", 1.0, "m", "orbit: height z_d above home the drones circle at (5.21) (climbed to first when "
           "entered on the ground; not given in §5.2)", min=0.3, max=100.0),
-    Param("ORB_PEER_TOUT", 1.0, "s", "orbit: a peer or target whose last position is older than this is left "
-          "out of the plan (flight clock)", min=0.05, max=30.0),
+    Param("ORB_PEER_TOUT", 1.0, "s", "orbit: a peer whose last position is older than this is left out of the "
+          "plan (flight clock; the target's filter has TGT_TOUT)", min=0.05, max=30.0),
     Param("ORB_YAW_LIT", 0, "", "orbit: 1: the yaw of (5.23) as printed, which turns the front away from the "
           "target (docs/thesis.md S9 item 4); 0: front to the target", min=0, max=1, integer=True),
     Param("ORB_VFF", 0, "", "orbit: 1: addition, the velocity reference h*/ORB_DT; 0: none, as (5.24) "
@@ -92,6 +92,7 @@ class OrbitPair(Mode):
         self.next_plan = -math.inf
         self.entered = True
         self.planner.reset()
+        ctx.target.reset()
         self.values = {name: math.nan for name in self.TELEMETRY}
         self.values["ORB_NEIGH"] = 0
         ctx.text(Severity.INFO, "Orbit pair: climbing" if self.climbing else "Orbit pair: planning")
@@ -103,15 +104,11 @@ class OrbitPair(Mode):
     # -- what it hears
 
     def target(self, t: float):
-        """(x, y, vx, vy) of the ground vehicle heard (the lowest system id), or None."""
-        age = self.ctx.params["ORB_PEER_TOUT"]
-        rovers = sorted((c for c in self.ctx.contacts.fresh(t, age) if c.kind == MAV_TYPE_GROUND_ROVER),
-                        key=lambda c: c.sysid)
-        if not rovers:
+        """(x, y, vx, vy) of the tracked target's estimate at t, or None (none heard, or lost)."""
+        estimate = self.ctx.target.update(t, self.ctx.contacts)
+        if estimate is None:
             return None
-        c = rovers[0]
-        p, v = c.position_at(t), c.v or (0.0, 0.0, 0.0)
-        return (p[0], p[1], v[0], v[1])
+        return (estimate.p[0], estimate.p[1], estimate.v[0], estimate.v[1])
 
     def peers(self, t: float) -> list:
         age = self.ctx.params["ORB_PEER_TOUT"]

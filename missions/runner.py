@@ -259,6 +259,10 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
         for m in metrics.values():
             m["fleet"] = formation
     if len(orbit) > 1 and target_track:
+        track = np.array(target_track)
+        for i in orbit:  # the target's true track beside each drone's, for the plots
+            log = logs[world.vehicles[i].name]
+            log["target_x"], log["target_y"] = track[:len(log["t"]), 0], track[:len(log["t"]), 1]
         circling = _orbit_metrics(scenario, [pilots[i] for i in orbit], [logs[world.vehicles[i].name] for i in orbit],
                                   np.array(target_track))
         for m in metrics.values():

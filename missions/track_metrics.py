@@ -112,7 +112,8 @@ def orbit_metrics(series: OrbitSeries, goal: OrbitGoal, disturbances=()) -> dict
     first = shoves[0][0] if shoves else float(t[-1])
     ok = _inside(series, goal)
     steady = (t >= goal.settle) & (t <= first)
-    out: dict = {"drones": goal.drones, "d_target": goal.d_target, "d_agents": goal.d_agents, "phase": goal.phase}
+    out: dict = {"drones": goal.drones, "d_target": goal.d_target, "d_agents": goal.d_agents, "phase": goal.phase,
+                 "safety": goal.safety}
     if np.any(steady):
         out["steady_target_err_m"] = float(np.max(np.abs(series.to_target[steady] - goal.d_target)))
         out["steady_agents_err_m"] = float(np.max(np.abs(series.to_next[steady] - goal.d_agents)))

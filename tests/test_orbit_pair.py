@@ -9,6 +9,7 @@ import pytest
 
 from companion.modes.orbit_pair import ORBIT_PAIR_MAIN, OrbitPair
 from companion.modes.registry import MODES
+from missions import track_plots
 from missions.runner import run_scenario
 from missions.scenario import resolve_scenario_path, scenario_from_dict
 from vocabulary.toml_schema import read_toml
@@ -40,9 +41,10 @@ def test_orbit_pair_is_px4_mode_17_selectable_and_entered_on_arming():
     assert all(len(p.name) <= 16 for p in OrbitPair.PARAMS)
 
 
-def test_a_pair_circles_a_static_ugv_opposite_each_other_fronts_on_it():
+def test_a_pair_circles_a_static_ugv_opposite_each_other_fronts_on_it(tmp_path):
     """§5.2.5.1 goals in steady state: d_ij = 3.0 ± 0.1 m, d_iT = 1.5 ± 0.1 m, 180 ± 10° apart, each
-    front within 5° of the target, turning clockwise; never closer than c."""
+    front within 5° of the target, turning clockwise; never closer than c. The thesis-style figures
+    of the flight are drawn (missions/track_plots.py)."""
     result = run_scenario(scenario("orbit_static", duration=30.0))
     m = orbit(result)
     assert m["planned"] and m["converge_time_s"] is not None
@@ -55,6 +57,8 @@ def test_a_pair_circles_a_static_ugv_opposite_each_other_fronts_on_it():
         assert np.all(np.abs(log["tm_ORB_PHASE"][late] - 180.0) < 10.0)
         assert np.all(log["tm_ORB_NEIGH"][late] == 1)
         assert np.all(np.abs(log["p_z"][late] - 1.0) < 0.1)  # z_d = ORB_ALT
+    for make in (track_plots.orbit_top_view, track_plots.orbit_distances, track_plots.orbit_axes):
+        assert track_plots.save(make(result), tmp_path / f"{make.__name__}.png").stat().st_size > 10_000
 
 
 def test_item4_the_printed_yaw_of_5_23_turns_the_front_away_from_the_target():

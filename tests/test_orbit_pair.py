@@ -113,3 +113,13 @@ def test_n_drones_spread_evenly_on_one_circle(name, drones):
     assert m["d_agents"] == pytest.approx(2 * 1.5 * np.sin(np.pi / 4))
     assert m["steady_ok"], m
     assert not m["safety_violated"]
+
+
+def test_item5_a_velocity_reference_from_the_step_breaks_the_formation():
+    """S9 item 5: (5.24) has no desired-velocity term, and that is right for a displacement
+    reference: the reference already moves by h* each step. Adding h*/t_δ as a velocity reference
+    (ORB_VFF 1) asks for ten times the speed of every correction; the pair overshoots, loses the
+    circle and comes closer than c, while the printed law meets the goals (the tests above)."""
+    m = orbit(run_scenario(scenario("orbit_static", duration=14.0, params={"ORB_VFF": 1}, metrics_start=6.0)))
+    assert not m["steady_ok"]
+    assert m["steady_target_err_m"] > 0.5 and m["safety_violated"], m

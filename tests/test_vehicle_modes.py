@@ -73,9 +73,10 @@ def test_params_are_named_documented_and_do_not_clash_with_onboard():
         # TH_: the THROW mode's (its toss law's and launch detector's); TB_: its baseline law's;
         # GST_: the GESTURE mode's, PIR_: its pirouettes', ARM_: the armband attitude filter's;
         # FRM_: the FORMATION mode's and its planners' cost, PSO_: the PSO planner's, APF_ and FMPC_: the
-        # baseline planners' (docs/FLEETS.md "Baselines"); PEER_: the peer link's; TGT_: the target filter's
+        # baseline planners' (docs/FLEETS.md "Baselines"); PEER_: the peer link's; TGT_: the target filter's;
+        # ORB_: the ORBIT_PAIR mode's and its cost's
         assert p.name.split("_")[0] in ("VEH", "MIS", "NAV", "FS", "LOOP", "CAL", "COM", "BAT", "TH", "TB",
-                                        "GST", "ARM", "PIR", "FRM", "PSO", "APF", "FMPC", "PEER", "TGT"), p.name
+                                        "GST", "ARM", "PIR", "FRM", "PSO", "APF", "FMPC", "PEER", "TGT", "ORB"), p.name
         assert len(p.name) <= 16 and p.doc
         p.check(p.default)
 

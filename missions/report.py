@@ -35,6 +35,12 @@ def print_summary(result) -> None:
     fleet = next(iter(result.metrics.values()), {}).get("fleet")
     if fleet:  # a FORMATION fleet (missions/fleet_metrics.py): the same for every vehicle
         print(f"  fleet: {fleet_line(fleet)}")
+    orbit = next(iter(result.metrics.values()), {}).get("orbit")
+    if orbit:  # ORBIT_PAIR drones (missions/track_metrics.py)
+        print(f"  orbit: {orbit_line(orbit)}")
+        for d in orbit.get("disturbances", ()):
+            back = "NOT back" if d["recovery_s"] is None else f"back after {d['recovery_s']:.1f} s"
+            print(f"    disturbance {d['start']:g}-{d['end']:g} s: {back}, closest pair {d['min_separation_m']:.2f} m")
 
 
 def fleet_line(f: dict) -> str:
@@ -45,6 +51,18 @@ def fleet_line(f: dict) -> str:
             f"{' (SAFETY VIOLATED)' if f['safety_violated'] else ''}; end errors {f['final_target_error_m']:.3f} m "
             f"to target, {f['final_agents_error_m']:.3f} m between; overshoot {f['overshoot_target_m']:.2f} / "
             f"{f['overshoot_agents_m']:.2f} m, sign changes {f['sign_changes_target']} / {f['sign_changes_agents']}")
+
+
+def orbit_line(o: dict) -> str:
+    if not o["planned"]:
+        return "not every drone planned (no target heard, or still climbing)"
+    if "steady_ok" not in o:
+        return "no steady-state window (the run ends before [metrics] start or the first disturbance)"
+    return (f"steady state {'meets' if o['steady_ok'] else 'MISSES'} the goals: d_iT error {o['steady_target_err_m']:.3f} m, "
+            f"d_ij error {o['steady_agents_err_m']:.3f} m, phase error {o['steady_phase_err_deg']:.1f} deg "
+            f"(of {o['phase']:g}), front vs target {o['steady_bearing_max_deg']:.1f} deg max, turning "
+            f"{o['steady_rate_rad_s']:.3f} rad/s; closest pair {o['min_separation_m']:.2f} m"
+            f"{' (SAFETY VIOLATED)' if o['safety_violated'] else ''}")
 
 
 def _figure(value: float, spec: str) -> str:

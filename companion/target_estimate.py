@@ -3,6 +3,7 @@
     tracker = TargetTracker(params)               # TGT_* read live from a ParamStore-like mapping
     estimate = tracker.update(t, ctx.contacts)    # each planner tick: new reports in, predicted to t
     estimate.p, estimate.v, estimate.age, estimate.sigma_p   # None: no target, or lost (TGT_TOUT)
+    tracker.predict(t)                            # the same from the reports taken in so far (logs)
 
 The target is a MAVLink system the vehicle hears (companion/contacts.py): GLOBAL_POSITION_INT of a
 ground vehicle, or FOLLOW_TARGET of a ground station's follow-me. Its reports are noisy (motion
@@ -81,6 +82,15 @@ def chosen_sysid(wanted: int, contacts) -> int | None:
     return None
 
 
+def _latest_run(reports) -> list:
+    """The newest reports in increasing time (before a clock went back, none of the older ones)."""
+    reports = list(reports)
+    start = len(reports) - 1
+    while start > 0 and reports[start - 1][0] < reports[start][0]:
+        start -= 1
+    return reports[max(start, 0):]
+
+
 class TargetTracker:
     PARAMS = PARAMS
 
@@ -98,7 +108,8 @@ class TargetTracker:
         self.last = None
 
     def update(self, t: float, contacts) -> TargetEstimate | None:
-        """Feed every new report (Contact.t changed) of the chosen target, predict to t."""
+        """Feed every new report (Contact.t changed; those of Contact.recent since the last one
+        taken in) of the chosen target, predict to t."""
         prm = self.params
         sysid = chosen_sysid(int(prm["TGT_SYSID"]), contacts)
         contact = contacts.get(sysid) if sysid is not None else None
@@ -109,13 +120,21 @@ class TargetTracker:
         if sysid != self.sysid or order != self._order or (self._t is not None and contact.t < self._t):
             self.reset()  # another target, another model, or its clock went back (a restart)
             self.sysid, self._order = sysid, order
-        if self._t is None or contact.t > self._t:
-            if self._t is not None and contact.t - self._t > prm["TGT_TOUT"]:
-                self._kf = None  # back after being lost: a new track
-            self._report(contact.t, contact.p)
+        for t_report, p in _latest_run(contact.recent):  # every report since the last one taken in
+            if self._t is None or t_report > self._t:
+                if self._t is not None and t_report - self._t > prm["TGT_TOUT"]:
+                    self._kf = None  # back after being lost: a new track
+                self._report(t_report, p)
         age = t - self._t
         self.last = None if age > prm["TGT_TOUT"] else self._predicted(t, age)
         return self.last
+
+    def predict(self, t: float) -> TargetEstimate | None:
+        """The estimate at t from the reports taken in so far, taking in none (for logs: asking
+        does not change what the filter has seen)."""
+        if self._kf is None or self._t is None or t - self._t > self.params["TGT_TOUT"]:
+            return None
+        return self._predicted(t, t - self._t)
 
     def _report(self, t: float, p: Vec3) -> None:
         pos_var = self.params["TGT_POS_SD"] ** 2

@@ -57,6 +57,7 @@ from companion.control.base import RotorSpec, VehicleModel
 from companion.modes.registry import MODES
 from companion.onboard import Onboard, vehicle_params as onboard_params
 from companion import trajectories
+from companion.planners.orbit_cost import OrbitSettings
 from companion.process import origin_params
 from companion.tick import OnboardTick
 from companion.vehicle import Vehicle
@@ -65,7 +66,6 @@ from missions.fleet_metrics import fleet_metrics, fleet_series, formation_goal, 
 from missions.metrics import flight_metrics
 from missions.peer_channel import PeerChannel, own_reports
 from missions.toss_metrics import toss_metrics
-from companion.planners.orbit_cost import OrbitSettings
 from missions.track_metrics import OrbitGoal, estimate_error, orbit_metrics, orbit_series
 from missions.scenario import Scenario, VehicleSpec
 from sitl.airframe import Airframe

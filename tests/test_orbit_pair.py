@@ -123,3 +123,34 @@ def test_item5_a_velocity_reference_from_the_step_breaks_the_formation():
     m = orbit(run_scenario(scenario("orbit_static", duration=14.0, params={"ORB_VFF": 1}, metrics_start=6.0)))
     assert not m["steady_ok"]
     assert m["steady_target_err_m"] > 0.5 and m["safety_violated"], m
+
+
+def test_a_mission_item_do_set_mode_17_starts_orbit_pair():
+    """[DO_SET_MODE 17:0] armed in MISSION: the item hands over to ORBIT_PAIR on the ground, which
+    climbs to ORB_ALT and plans around the UGV it hears (a lone drone: no peer, so no spacing)."""
+    from companion.mission_items import DO_SET_MODE, MissionItem
+    from companion.onboard import Onboard
+    from companion.tick import OnboardTick
+    from companion.vehicle import Vehicle
+    from firmware_bridge.local import LocalSim
+    from missions.runner import vehicle_model
+    from sitl.scenario import build_world
+
+    sc = scenario_from_dict({"vehicles": [{"airframe": "ardrone2", "controller": "bounded", "position": [-2.0, 0.0, 0.0]}],
+                             "targets": [{"position": [0.0, 0.0]}]}, "mission orbit")
+    world = build_world(sc)
+    bridge = LocalSim(world, sc.control_rate, sc.origin).bridge(0)
+    onboard = Onboard(vehicle_model(sc.vehicles[0].airframe), "bounded", "mocap")
+    v = Vehicle(onboard.model, {"LOOP_POS_HZ": sc.control_rate})
+    tick = OnboardTick(onboard, v, use_truth=True)
+    v.set_mission([MissionItem(0, 0, DO_SET_MODE, param1=1, param2=ORBIT_PAIR_MAIN, param3=0)])
+    modes = []
+    for k in range(int(8.0 * sc.control_rate)):
+        bridge.answer(tick.commands(bridge.sense()), v.armed)
+        if k == 1:
+            assert v.manager.start_scripted("MISSION").ok
+        if not modes or modes[-1] != v.mode:
+            modes.append(v.mode)
+    assert modes[:3] == ["DISARMED", "MISSION", "ORBIT_PAIR"] and v.armed
+    assert abs(world.vehicles[0].body.state.p[2] - 1.0) < 0.1  # at ORB_ALT
+    assert abs(v.modes["ORBIT_PAIR"].telemetry()["ORB_DTGT"] - 1.5) < 0.2  # planning around the UGV

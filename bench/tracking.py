@@ -4,7 +4,7 @@ Run:  .venv/bin/python bench/tracking.py --orbit      (ORBIT_PAIR, §5.2)
       [--workers 2] [--doc docs/TRACKING.md] [--figures docs/tracking] [--duration S]
 
 --orbit flies the ORBIT_PAIR scenarios in-process (missions/scenarios/orbit_*.toml: a static UGV, a
-driven UGV, the three hand disturbances, four drones), writes their measured goals between the
+driven UGV, the three hand disturbances, four drones, noisy target reports), writes their measured goals between the
 orbit markers of docs/TRACKING.md (a --doc that does not exist is written with the table alone) and
 for each scenario docs/tracking/<scenario>_top.png, _distances.png, _axes.png (missions/
 track_plots.py). --duration shortens every flight (a quick check that it runs; the documented
@@ -27,7 +27,7 @@ from missions import track_plots  # noqa: E402
 from missions.runner import run_scenario  # noqa: E402
 from missions.scenario import load_scenario  # noqa: E402
 
-ORBIT_SCENARIOS = ("orbit_static", "orbit_moving", "orbit_shoves", "orbit_ring")
+ORBIT_SCENARIOS = ("orbit_static", "orbit_moving", "orbit_shoves", "orbit_ring", "orbit_noise")
 ORBIT_BEGIN = "<!-- tracking:orbit begin (bench/tracking.py --orbit writes this table) -->"
 ORBIT_END = "<!-- tracking:orbit end -->"
 

@@ -119,7 +119,10 @@ def orbit_axes(result) -> Figure:
         ax.legend(fontsize=7, loc="upper right", ncol=3)
     ax = fig.add_subplot(3, 1, 3)
     for j, log in enumerate(logs):
-        sign = np.where(log["q_w"] < 0.0, -1.0, 1.0)  # the double cover: one sign, as the thesis plots
+        q = np.stack([log["q_w"], log["q_x"], log["q_y"], log["q_z"]], axis=-1)
+        # the double cover: each sample on the side of the one before, so q0 and q3 stay continuous
+        step = np.sign(np.einsum("ij,ij->i", q[1:], q[:-1]))
+        sign = np.concatenate([[1.0], np.cumprod(np.where(step == 0.0, 1.0, step))])
         ax.plot(t, sign * log["q_w"], color=f"C{j}", lw=1.0, label=f"q0, drone {j + 1}")
         ax.plot(t, sign * log["q_z"], color=f"C{j}", lw=1.0, ls="--", label=f"q3, drone {j + 1}")
     ax.set_ylabel("attitude")

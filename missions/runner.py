@@ -66,7 +66,7 @@ from missions.fleet_metrics import fleet_metrics, fleet_series, formation_goal, 
 from missions.metrics import flight_metrics
 from missions.peer_channel import PeerChannel, own_reports
 from missions.toss_metrics import toss_metrics
-from missions.track_metrics import OrbitGoal, estimate_error, orbit_metrics, orbit_series
+from missions.track_metrics import OrbitGoal, estimate_error, hopf_metrics, orbit_metrics, orbit_series
 from missions.scenario import Scenario, VehicleSpec
 from sitl.airframe import Airframe
 from sitl.body import G, RigidState
@@ -262,6 +262,8 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
         m["onboard_us_per_step"] = 1e6 * pilot.compute_time / max(pilot.ticks, 1)  # the whole onboard tick
         if "tgt_est_x" in log:
             m["target"] = estimate_error(log)
+        if pilot.spec.mode == "HOPF_TRACK" and "tgt_true_x" in log:
+            m["hopf"] = hopf_metrics(log, pilot.vehicle.params.values, pilot.command_results)
         if is_thrown(pilot.spec):
             # a thrown vehicle's crash is the toss's: contact tilted or sinking fast after the release
             m.update(toss_metrics(log, vehicle.events, vehicle.airframe, _throw_timeline(pilot)))

@@ -132,10 +132,13 @@ def fly_orbit(job) -> tuple[str, dict, list[str]]:
     """One ORBIT_PAIR scenario: (name, its orbit metrics, the figures written)."""
     name, duration, figures = job
     result = run_scenario(load_scenario(name), duration)
+    orbit = next(iter(result.metrics.values()))["orbit"]
+    if not orbit["planned"]:  # a flight cut shorter than the climb (--duration): nothing to draw
+        return name, orbit, []
     written = [str(track_plots.save(make(result), figures / f"{name}_{kind}.png"))
                for kind, make in (("top", track_plots.orbit_top_view), ("distances", track_plots.orbit_distances),
                                   ("axes", track_plots.orbit_axes))]
-    return name, next(iter(result.metrics.values()))["orbit"], written
+    return name, orbit, written
 
 
 def orbit_table(done: list[tuple[str, dict]]) -> str:
@@ -144,6 +147,9 @@ def orbit_table(done: list[tuple[str, dict]]) -> str:
              "phase error, max (°) | front vs target, max / RMS (°) | turn rate (rad/s) | closest pair (m) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for name, m in done:
+        if not m["planned"]:
+            lines.append(f"| {name} | not every drone planned (still climbing) |" + " |" * 7)
+            continue
         lines.append(f"| {name} | {m['drones']} | {_fmt(m['converge_time_s'], 1)} | "
                      f"{_fmt(m.get('steady_target_err_m'), 3)} | {_fmt(m.get('steady_agents_err_m'), 3)} | "
                      f"{_fmt(m.get('steady_phase_err_deg'), 1)} | {_fmt(m.get('steady_bearing_max_deg'), 1)} / "
@@ -152,7 +158,7 @@ def orbit_table(done: list[tuple[str, dict]]) -> str:
     lines += ["", "| scenario | disturbance (s) | thrown off: d_iT error, max (m) / phase error, max (°) | "
               "back in formation after (s) | closest pair (m) |", "|---|---|---|---|---|"]
     for name, m in done:
-        for d in m["disturbances"]:
+        for d in m.get("disturbances", ()):
             lines.append(f"| {name} | {d['start']:g}-{d['end']:g} | {d['max_target_err_m']:.2f} / "
                          f"{d['max_phase_err_deg']:.0f} | {_fmt(d['recovery_s'], 1)} | {d['min_separation_m']:.2f} |")
     return "\n".join(lines)

@@ -164,7 +164,7 @@ def _settled_from(t: np.ndarray, ok: np.ndarray, lo: float, hi: float) -> float 
 
 def orbit_metrics(series: OrbitSeries, goal: OrbitGoal, disturbances=()) -> dict:
     t = series.t
-    shoves = sorted((float(a), float(b)) for a, b in disturbances)
+    shoves = sorted((float(a), float(b)) for a, b in disturbances if a < t[-1])  # those the flight reached
     first = shoves[0][0] if shoves else float(t[-1])
     ok = _inside(series, goal)
     steady = (t >= goal.settle) & (t <= first)

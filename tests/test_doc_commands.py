@@ -185,15 +185,17 @@ BENCH = {
         "--seeds 1 --airframes crazyflie --loops 1 --figures {tmp}",
     ".venv/bin/python bench/formation_scenarios.py": "formation3 --duration 1",
     ".venv/bin/python bench/tracking.py --hopf": "--hopf --duration 3 --doc {tmp}/TRACKING.md --figures {tmp}/figures",
+    ".venv/bin/python bench/tracking.py --orbit":
+        "--orbit --duration 5 --workers 1 --doc {tmp}/TRACKING.md --figures {tmp}/figures",
 }
-# what each benchmark's table starts with (its header line)
+# what each benchmark's table starts with (its header line; one of them, for a script of several tables)
 BENCH_TABLE = {
     "sim_speed.py": "physics steps/s", "pso.py": "µs per step wall", "quat_ops.py": "numpy/pure", "controller_cost.py": "us/update",
     "kalman_cost.py": "filterpy µs", "controllers.py": "wrote", "onboard_tick.py": "µs per frame",
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
     "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
     "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)", "gestures.py": "session: reference pitch",
-    "fleets.py": "| method | converged", "tracking.py": "| scenario | radius",
+    "fleets.py": "| method | converged", "tracking.py": ("| scenario | radius", "| scenario | drones"),
     "pirouette.py": "lost max m", "formation_scenarios.py": "| scenario | agents",
 }
 
@@ -229,6 +231,9 @@ ELSEWHERE = {
     "quatstack peers": "tests/test_help_examples.py::test_peers_examples_forward_between_members (its --help example)",
     "quatstack peers --loss 0.2 --delay 0.1 --jitter 0.02 --seed 7":
         "tests/test_help_examples.py::test_peers_examples_forward_between_members (its --help example)",
+    "quatstack up orbit_static":
+        "tests/test_orbit_processes.py::test_two_companions_circle_the_ugv_opposite_each_other_over_the_router "
+        "(missions/launcher.py's Launch, as `quatstack up` starts it, and a ground station per drone)",
     "quatstack gcs hopf centre": "tests/test_hopf_processes.py::test_a_ground_station_flies_the_three_stage_ending_over_processes",
     "quatstack gcs hopf land": "tests/test_hopf_processes.py::test_a_ground_station_flies_the_three_stage_ending_over_processes",
     "quatstack gcs hopf land --three-stage":
@@ -425,7 +430,8 @@ def test_benchmarks_run_reduced(shell, tmp_path, command):
     script = re.search(r"bench/\S+\.py", command).group(0)
     line = f"{env_words}.venv/bin/python {script} {BENCH[command].format(tmp=tmp_path / 'out')}"
     out = run_here(shell, line, timeout=120, cwd=ROOT)
-    assert BENCH_TABLE[Path(script).name] in out, out
+    headers = BENCH_TABLE[Path(script).name]
+    assert any(h in out for h in ((headers,) if isinstance(headers, str) else headers)), out
     if "QUATSTACK_PURE_PYTHON=1" in command:
         assert "pure" in out.splitlines()[0].lower(), out
 

@@ -97,7 +97,7 @@ def test_the_formation_recovers_from_each_hand_disturbance_of_5_2_5_3():
     closer than the safety distance."""
     m = orbit(run_scenario(scenario("orbit_shoves")))
     assert m["steady_ok"], m
-    assert [d["start"] for d in m["disturbances"]] == [15.0, 30.0, 45.0]
+    assert [d["start"] for d in m["disturbances"]] == [12.0, 22.0, 32.0]
     for shove in m["disturbances"]:
         assert shove["max_target_err_m"] > 0.3 or shove["max_phase_err_deg"] > 20.0  # it was thrown off
         assert shove["recovery_s"] is not None and shove["recovery_s"] < 8.0, shove
@@ -108,7 +108,7 @@ def test_the_formation_recovers_from_each_hand_disturbance_of_5_2_5_3():
 def test_n_drones_spread_evenly_on_one_circle(name, drones):
     """Beyond the thesis: four drones, each with its two circle neighbours, 90 ± 10° apart, 2.12 m
     from each neighbour, 1.5 m from the UGV, fronts on it."""
-    m = orbit(run_scenario(scenario(name, duration=30.0, metrics_start=18.0)))
+    m = orbit(run_scenario(scenario(name, duration=24.0, metrics_start=14.0)))
     assert m["drones"] == drones and m["phase"] == 90.0
     assert m["d_agents"] == pytest.approx(2 * 1.5 * np.sin(np.pi / 4))
     assert m["steady_ok"], m

@@ -45,9 +45,6 @@ class OrbitPlanner:
         self._rng: np.random.Generator | None = None
         self._previous: np.ndarray | None = None
 
-    def settings(self) -> OrbitSettings:
-        return OrbitSettings.from_params(self.live.current())
-
     def plan(self, sysid: int, own, peers: list, target) -> OrbitStep:
         """own, target: (x, y, ...) m; peers: the other drones' (x, y, ...) heard (non-finite ones left out)."""
         if not all(math.isfinite(c) for c in (*own[:2], *target[:2])):

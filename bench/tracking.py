@@ -2,6 +2,7 @@
 
 Run:  .venv/bin/python bench/tracking.py --hopf    [--doc docs/TRACKING.md] [--figures docs/tracking]
                                                    [--duration S]
+      .venv/bin/python bench/tracking.py --orbit   [--workers 2] (the same options)
 
 --hopf flies the HOPF_TRACK scenarios (missions/scenarios/hopf_*.toml) in-process, measures each on the
 simulator's truth (missions/track_metrics.py hopf_metrics), writes the table between the HOPF markers
@@ -9,12 +10,18 @@ of docs/TRACKING.md (a --doc that does not exist is written with the table alone
 of HOPF_FIGURES (top views, per-axis responses, stage timelines: missions/track_plots.py) into --figures.
 It also flies hopf_static with the thesis's law as printed (CTL_FF_ACC = 0) and with the geometric
 controller, for the radius each gives. --duration shortens every flight (a check that it runs).
+
+--orbit flies the ORBIT_PAIR scenarios in-process (missions/scenarios/orbit_*.toml: a static UGV, a
+driven UGV, the three hand disturbances, four drones, noisy target reports) on --workers processes,
+writes their measured goals between the ORBIT markers of docs/TRACKING.md and for each scenario
+<scenario>_top.png, _distances.png, _axes.png (missions/track_plots.py) into --figures.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing
 import re
 import sys
 import time
@@ -25,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from missions import track_plots  # noqa: E402
 from missions.runner import run_scenario  # noqa: E402
-from missions.scenario import resolve_scenario_path, scenario_from_dict  # noqa: E402
+from missions.scenario import load_scenario, resolve_scenario_path, scenario_from_dict  # noqa: E402
 from vocabulary.toml_schema import read_toml  # noqa: E402
 
 HOPF_BEGIN = "<!-- tracking:hopf begin (bench/tracking.py --hopf writes this table) -->"
@@ -110,16 +117,82 @@ def _write_between(doc: Path, begin: str, end: str, table: str) -> None:
     doc.write_text(text, encoding="utf-8")
 
 
+# -- ORBIT_PAIR (docs/TRACKING.md "ORBIT_PAIR")
+
+ORBIT_SCENARIOS = ("orbit_static", "orbit_moving", "orbit_shoves", "orbit_ring", "orbit_noise")
+ORBIT_BEGIN = "<!-- tracking:orbit begin (bench/tracking.py --orbit writes this table) -->"
+ORBIT_END = "<!-- tracking:orbit end -->"
+
+
+def _fmt(value, digits: int = 2) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def fly_orbit(job) -> tuple[str, dict, list[str]]:
+    """One ORBIT_PAIR scenario: (name, its orbit metrics, the figures written)."""
+    name, duration, figures = job
+    result = run_scenario(load_scenario(name), duration)
+    orbit = next(iter(result.metrics.values()))["orbit"]
+    if not orbit["planned"]:  # a flight cut shorter than the climb (--duration): nothing to draw
+        return name, orbit, []
+    written = [str(track_plots.save(make(result), figures / f"{name}_{kind}.png"))
+               for kind, make in (("top", track_plots.orbit_top_view), ("distances", track_plots.orbit_distances),
+                                  ("axes", track_plots.orbit_axes))]
+    return name, orbit, written
+
+
+def orbit_table(done: list[tuple[str, dict]]) -> str:
+    """The steady-state goals per scenario, then one row per disturbance."""
+    lines = ["| scenario | drones | in formation after (s) | d_iT error, max (m) | d_ij error, max (m) | "
+             "phase error, max (°) | front vs target, max / RMS (°) | turn rate (rad/s) | closest pair (m) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, m in done:
+        if not m["planned"]:
+            lines.append(f"| {name} | not every drone planned (still climbing) |" + " |" * 7)
+            continue
+        lines.append(f"| {name} | {m['drones']} | {_fmt(m['converge_time_s'], 1)} | "
+                     f"{_fmt(m.get('steady_target_err_m'), 3)} | {_fmt(m.get('steady_agents_err_m'), 3)} | "
+                     f"{_fmt(m.get('steady_phase_err_deg'), 1)} | {_fmt(m.get('steady_bearing_max_deg'), 1)} / "
+                     f"{_fmt(m.get('steady_bearing_rms_deg'), 1)} | {_fmt(m.get('steady_rate_rad_s'), 3)} | "
+                     f"{_fmt(m['min_separation_m'])} |")
+    lines += ["", "| scenario | disturbance (s) | thrown off: d_iT error, max (m) / phase error, max (°) | "
+              "back in formation after (s) | closest pair (m) |", "|---|---|---|---|---|"]
+    for name, m in done:
+        for d in m.get("disturbances", ()):
+            lines.append(f"| {name} | {d['start']:g}-{d['end']:g} | {d['max_target_err_m']:.2f} / "
+                         f"{d['max_phase_err_deg']:.0f} | {_fmt(d['recovery_s'], 1)} | {d['min_separation_m']:.2f} |")
+    return "\n".join(lines)
+
+
+def orbit_main(args) -> None:
+    jobs = [(name, args.duration, Path(args.figures)) for name in ORBIT_SCENARIOS]
+    started = time.perf_counter()
+    with multiprocessing.get_context("fork").Pool(args.workers) as pool:
+        done = sorted(pool.imap_unordered(fly_orbit, jobs), key=lambda r: ORBIT_SCENARIOS.index(r[0]))
+    print(f"{len(done)} ORBIT_PAIR scenarios in {time.perf_counter() - started:.0f} s")
+    text = orbit_table([(name, m) for name, m, _ in done])
+    print(text)
+    _write_between(Path(args.doc), ORBIT_BEGIN, ORBIT_END, text)
+    for _, _, written in done:
+        for path in written:
+            print(f"wrote {path}")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description="docs/TRACKING.md's tables and figures")
     parser.add_argument("--hopf", action="store_true", help="the HOPF_TRACK scenarios (§5.1)")
+    parser.add_argument("--orbit", action="store_true", help="the ORBIT_PAIR scenarios (§5.2)")
+    parser.add_argument("--workers", type=int, default=2, help="--orbit: processes (default 2)")
     parser.add_argument("--doc", default=str(ROOT / "docs" / "TRACKING.md"), help="the page to write the tables into")
     parser.add_argument("--figures", default=str(ROOT / "docs" / "tracking"), help="where the figures go")
     parser.add_argument("--duration", type=float, default=None, help="shorten every flight to S s (a quick check)")
     args = parser.parse_args(argv)
-    if not args.hopf:
-        parser.error("name a mode: --hopf")
-    print(hopf(Path(args.doc), Path(args.figures), args.duration))
+    if not (args.hopf or args.orbit):
+        parser.error("name a mode: --hopf, --orbit")
+    if args.hopf:
+        print(hopf(Path(args.doc), Path(args.figures), args.duration))
+    if args.orbit:
+        orbit_main(args)
     return 0
 
 

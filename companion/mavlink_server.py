@@ -701,15 +701,16 @@ class MavlinkServer:
         return M.MAVLink_attitude_quaternion_message(self._time_boot_ms(), *q, *w, [0.0, 0.0, 0.0, 0.0])
 
     def _local_position_ned(self):
-        s = self.vehicle.state
-        if s is None:
+        v = self.vehicle
+        s = v.state
+        if s is None or v.health.pose_time is None:  # no position before the first fix: peers would plan on it
             return None
         return M.MAVLink_local_position_ned_message(self._time_boot_ms(), *vec_to_ned(s.p), *vec_to_ned(s.v))
 
     def _global_position_int(self):
         v = self.vehicle
         s = v.state
-        if s is None or not v.frame.known:  # no global position before the origin is placed (PX4 too)
+        if s is None or v.health.pose_time is None or not v.frame.known:  # none before a fix and an origin (PX4 too)
             return None
         lat, lon, alt = v.local_to_global(s.p)
         home_z = v.home[2] if v.home else 0.0

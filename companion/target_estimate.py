@@ -26,7 +26,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from companion.params import Param
 
@@ -102,7 +101,7 @@ class TargetTracker:
     def reset(self) -> None:
         """Forget the target: the next report starts a new track."""
         self.sysid: int | None = None
-        self._kf: KalmanFilter | None = None
+        self._kf = None  # a filterpy KalmanFilter from the first report
         self._order = 0
         self._t: float | None = None  # flight clock of the filter's state: the last report used
         self.last = None
@@ -147,7 +146,9 @@ class TargetTracker:
             self._kf.update(np.asarray(p, dtype=float))
         self._t = t
 
-    def _start(self, p: Vec3, pos_var: float) -> KalmanFilter:
+    def _start(self, p: Vec3, pos_var: float) -> "KalmanFilter":
+        # imported at the first report: filterpy pulls in scipy.stats, about 0.5 s of every process's start
+        from filterpy.kalman import KalmanFilter
         n = 3 * self._order
         kf = KalmanFilter(dim_x=n, dim_z=3)
         kf.x = np.zeros(n)

@@ -26,8 +26,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import osqp
-import scipy.sparse as sparse
 
 from companion.params import Param
 from companion.planners.base import AgentView, Planner, Vec3
@@ -117,9 +115,10 @@ class MpcProblem:
         return (self.n, self.dims, self.k)
 
 
-def _pattern(dense: np.ndarray) -> tuple[sparse.csc_matrix, np.ndarray, np.ndarray]:
+def _pattern(dense: np.ndarray) -> tuple["scipy.sparse.csc_matrix", np.ndarray, np.ndarray]:
     """The matrix in CSC, and the (row, col) of its data in order."""
-    matrix = sparse.csc_matrix(dense)
+    import scipy.sparse  # here, not at the top: it costs every process's start ~0.4 s, and only MPC needs it
+    matrix = scipy.sparse.csc_matrix(dense)
     coo = matrix.tocoo()
     return matrix, coo.row, coo.col
 
@@ -136,6 +135,7 @@ class QpSolver:
         self.shape = shape
         p, self._p_rows, self._p_cols = _pattern(template.P)
         a, self._a_rows, self._a_cols = _pattern(template.A)
+        import osqp  # with scipy.sparse (above): loaded by the first MPC planner only
         self.solver = osqp.OSQP()
         self.solver.setup(p, template.q, a, template.l, template.u, **self.SETTINGS)
 

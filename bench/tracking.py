@@ -1,7 +1,7 @@
 """The figures of docs/TRACKING.md, one command per mode.
 
 Run:  .venv/bin/python bench/tracking.py --hopf    [--doc docs/TRACKING.md] [--figures docs/tracking]
-                                                   [--duration S]
+                                                   [--duration S] [--only SCENARIO]
       .venv/bin/python bench/tracking.py --orbit   [--workers 2] (the same options)
 
 --hopf flies the HOPF_TRACK scenarios (missions/scenarios/hopf_*.toml) in-process, measures each on the
@@ -9,7 +9,8 @@ simulator's truth (missions/track_metrics.py hopf_metrics), writes the table bet
 of docs/TRACKING.md (a --doc that does not exist is written with the table alone) and the figures
 of HOPF_FIGURES (top views, per-axis responses, stage timelines: missions/track_plots.py) into --figures.
 It also flies hopf_static with the thesis's law as printed (CTL_FF_ACC = 0) and with the geometric
-controller, for the radius each gives. --duration shortens every flight (a check that it runs).
+controller, for the radius each gives. --duration shortens every flight and --only keeps one scenario
+(a check that it runs: the tables then hold that scenario alone).
 
 --orbit flies the ORBIT_PAIR scenarios in-process (missions/scenarios/orbit_*.toml: a static UGV, a
 driven UGV, the three hand disturbances, four drones, noisy target reports) on --workers processes,
@@ -81,12 +82,14 @@ def hopf_row(label: str, hopf: dict, crashed: bool, target: dict) -> str:
             f"{where} | {_f(landing.get('target_speed'), 2)} | {_f(target.get('rms'))} | {'yes' if crashed else 'no'} |")
 
 
-def hopf(doc: Path, figures: Path, duration: float | None) -> str:
+def hopf(doc: Path, figures: Path, duration: float | None, only: str | None = None) -> str:
     rows = ["| scenario | radius m, mean (min–max) | rate rad/s | height m | stages | stage after command s | "
             "landed, m from the UGV | UGV speed m/s | estimate RMS m | crashed |",
             "|---|---|---|---|---|---|---|---|---|---|"]
     figures.mkdir(parents=True, exist_ok=True)
     for label, name, controller, params in HOPF_RUNS:
+        if only is not None and name != only:
+            continue
         started = time.perf_counter()
         result = fly(name, controller, params, duration)
         m = result.metrics["drone"]
@@ -165,7 +168,7 @@ def orbit_table(done: list[tuple[str, dict]]) -> str:
 
 
 def orbit_main(args) -> None:
-    jobs = [(name, args.duration, Path(args.figures)) for name in ORBIT_SCENARIOS]
+    jobs = [(name, args.duration, Path(args.figures)) for name in ORBIT_SCENARIOS if args.only in (None, name)]
     started = time.perf_counter()
     with multiprocessing.get_context("fork").Pool(args.workers) as pool:
         done = sorted(pool.imap_unordered(fly_orbit, jobs), key=lambda r: ORBIT_SCENARIOS.index(r[0]))
@@ -186,11 +189,16 @@ def main(argv=None) -> int:
     parser.add_argument("--doc", default=str(ROOT / "docs" / "TRACKING.md"), help="the page to write the tables into")
     parser.add_argument("--figures", default=str(ROOT / "docs" / "tracking"), help="where the figures go")
     parser.add_argument("--duration", type=float, default=None, help="shorten every flight to S s (a quick check)")
+    parser.add_argument("--only", metavar="SCENARIO", help="fly this one scenario (a quick check)")
     args = parser.parse_args(argv)
     if not (args.hopf or args.orbit):
         parser.error("name a mode: --hopf, --orbit")
+    known = {name for _, name, _, _ in HOPF_RUNS} if args.hopf else set()
+    known |= set(ORBIT_SCENARIOS) if args.orbit else set()
+    if args.only is not None and args.only not in known:
+        parser.error(f"--only {args.only}: not one of {', '.join(sorted(known))}")
     if args.hopf:
-        print(hopf(Path(args.doc), Path(args.figures), args.duration))
+        print(hopf(Path(args.doc), Path(args.figures), args.duration, args.only))
     if args.orbit:
         orbit_main(args)
     return 0

@@ -184,9 +184,10 @@ BENCH = {
     ".venv/bin/python bench/pirouette.py --seeds 5 --figures docs/gestures":
         "--seeds 1 --airframes crazyflie --loops 1 --figures {tmp}",
     ".venv/bin/python bench/formation_scenarios.py": "formation3 --duration 1",
-    ".venv/bin/python bench/tracking.py --hopf": "--hopf --duration 3 --doc {tmp}/TRACKING.md --figures {tmp}/figures",
+    ".venv/bin/python bench/tracking.py --hopf":
+        "--hopf --only hopf_static --duration 3 --doc {tmp}/TRACKING.md --figures {tmp}/figures",
     ".venv/bin/python bench/tracking.py --orbit":
-        "--orbit --duration 5 --workers 1 --doc {tmp}/TRACKING.md --figures {tmp}/figures",
+        "--orbit --only orbit_static --duration 5 --workers 1 --doc {tmp}/TRACKING.md --figures {tmp}/figures",
 }
 # what each benchmark's table starts with (its header line; one of them, for a script of several tables)
 BENCH_TABLE = {

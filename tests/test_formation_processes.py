@@ -3,20 +3,18 @@
 a ground station per vehicle selects FORMATION and arms it; each companion plans only from what
 it hears (its peers over the router, the target over its simulator link).  The simulator's ground
 truth decides: the triangle around the target within tolerances at the end, no pair ever closer
-than the safety distance c, with a perfect radio and with 20 % loss and 100 ms delay."""
+than the safety distance c, over a radio that loses 20 % and delays 100 ms (the perfect radio is
+flown in-process by tests/test_formation.py, the same planners on the same peer messages)."""
 
 from __future__ import annotations
 
-import csv
 import itertools
 import math
-import time
 
 import pytest
 
-from missions.gcs_client import GcsClient
-from missions.launcher import Launch
 from missions.scenario import resolve_scenario_path
+from sitl_harness import fly_fleet
 
 D_TGT, D_AGT, SAFETY = 2.0, 3.464, 0.5  # §4.2.3: d_ip, d_ij of the triangle, c
 DURATION = 60.0  # s of flight clock: the ground stations arm the three within the first seconds
@@ -30,37 +28,11 @@ def formation3(tmp_path, peers: str = "") -> "Path":
     return path
 
 
-def fly(tmp_path, peers: str = "") -> tuple[dict, Launch]:
-    """Fly formation3 as processes to its end; the truth logs {vehicle: [(t, x, y, z)]}."""
-    launch = Launch(formation3(tmp_path, peers), gcs_port=None, api_base=None, sim_base=0,
-                    state_root=tmp_path / "state", truth_dir=tmp_path / "truth", duration=DURATION, armband=False)
-    assert launch.peers
-    with launch:
-        stations = []
-        try:
-            for i, port in enumerate(launch.api_ports):
-                gcs = GcsClient(f"udpin:127.0.0.1:{port}", sysid=i + 1, timeout=30.0)
-                gcs.open()
-                stations.append(gcs)
-                assert gcs.wait_ready(30.0), f"vehicle {i + 1}: pre-arm checks never passed"
-                name, confirmed = gcs.set_mode("FORMATION")
-                assert confirmed, name
-                assert gcs.arm()
-            simulator, deadline = launch.procs[0], time.monotonic() + 300
-            while simulator.poll() is None:  # until it ends at DURATION and writes the truth
-                assert time.monotonic() < deadline, "the simulator never reached the end"
-                for gcs in stations:  # each ground station keeps listening and sending its heartbeat:
-                    for _ in gcs._pump(time.monotonic() + 0.05):  # a vehicle that lost its GCS says
-                        pass  # MAV_STATE_CRITICAL, which its peers take for faulty
-        finally:
-            for gcs in stations:
-                gcs.close()
-        router_log = launch.logs[launch.names.index("the peer router")]
-    logs = {}
-    for spec in launch.scenario.vehicles:
-        with (tmp_path / "truth" / f"{spec.name}.csv").open() as f:
-            logs[spec.name] = [(float(r["t"]), float(r["p_x"]), float(r["p_y"]), float(r["p_z"])) for r in csv.DictReader(f)]
-    return logs, router_log
+def fly(tmp_path, peers: str = "") -> tuple[dict, "Path"]:
+    """Fly formation3 as processes to its end; the truth logs {vehicle: [(t, x, y, z)]}, the router's log."""
+    logs, launch = fly_fleet(formation3(tmp_path, peers), tmp_path, "FORMATION", DURATION)
+    rows = {name: list(zip(log["t"], log["p_x"], log["p_y"], log["p_z"])) for name, log in logs.items()}
+    return rows, launch.logs[launch.names.index("the peer router")]
 
 
 def check(logs: dict) -> dict:
@@ -80,20 +52,12 @@ def check(logs: dict) -> dict:
     return {"least": least, "pair_error": pair_error, "target_error": target_error, "t_end": t[-1]}
 
 
-def test_three_companions_form_the_triangle_over_the_router(tmp_path):
-    logs, _ = fly(tmp_path)
-    figures = check(logs)
-    assert figures["t_end"] == pytest.approx(DURATION, abs=0.01)
-    assert figures["target_error"] < 0.1, figures
-    assert figures["pair_error"] < 0.15, figures
-    assert min(figures["least"].values()) > SAFETY, figures
-
-
-def test_twenty_percent_loss_and_100_ms_delay_keep_it_safe(tmp_path):
+def test_three_companions_form_the_triangle_over_a_router_that_loses_20_percent_100_ms_late(tmp_path):
     logs, router_log = fly(tmp_path, "loss = 0.2\ndelay = 0.1")
     summary = router_log.read_text()
     lost = float(summary.rsplit(" lost (", 1)[1].split(" %", 1)[0])
     assert 15.0 < lost < 25.0, summary  # the router did lose a fifth of the copies
     figures = check(logs)
+    assert figures["t_end"] == pytest.approx(DURATION, abs=0.01)
     assert min(figures["least"].values()) > SAFETY, figures
     assert figures["target_error"] < 0.1 and figures["pair_error"] < 0.15, figures  # and it still converges

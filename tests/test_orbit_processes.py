@@ -7,14 +7,10 @@ opposite each other on the 1.5 m circle, fronts on the UGV, never closer than c.
 
 from __future__ import annotations
 
-import csv
-import time
-
 import numpy as np
 
-from missions.gcs_client import GcsClient
-from missions.launcher import Launch
 from missions.scenario import resolve_scenario_path
+from sitl_harness import fly_fleet
 from missions.track_metrics import OrbitGoal, orbit_metrics, orbit_series
 
 DURATION = 30.0  # s of flight clock: the ground stations arm both within the first seconds
@@ -26,34 +22,7 @@ def fly(tmp_path) -> dict:
     assert f"duration = {DURATION}" in text
     path = tmp_path / "orbit_static.toml"
     path.write_text(text)
-    launch = Launch(path, gcs_port=None, api_base=None, sim_base=0, state_root=tmp_path / "state",
-                    truth_dir=tmp_path / "truth", duration=DURATION, armband=False)
-    assert launch.peers
-    with launch:
-        stations = []
-        try:
-            for i, port in enumerate(launch.api_ports):
-                gcs = GcsClient(f"udpin:127.0.0.1:{port}", sysid=i + 1, timeout=30.0)
-                gcs.open()
-                stations.append(gcs)
-                assert gcs.wait_ready(30.0), f"vehicle {i + 1}: pre-arm checks never passed"
-                name, confirmed = gcs.set_mode("ORBIT_PAIR")  # DO_SET_MODE, custom main mode 17
-                assert confirmed and name == "ORBIT_PAIR", name
-                assert gcs.arm()
-            simulator, deadline = launch.procs[0], time.monotonic() + 300
-            while simulator.poll() is None:  # until it ends at DURATION and writes the truth
-                assert time.monotonic() < deadline, "the simulator never reached the end"
-                for gcs in stations:  # keep each link alive (a vehicle without its GCS is CRITICAL)
-                    for _ in gcs._pump(time.monotonic() + 0.05):
-                        pass
-        finally:
-            for gcs in stations:
-                gcs.close()
-    logs = {}
-    for spec in launch.scenario.vehicles:
-        with (tmp_path / "truth" / f"{spec.name}.csv").open() as f:
-            rows = list(csv.DictReader(f))
-        logs[spec.name] = {k: np.array([float(r[k]) for r in rows]) for k in ("t", "p_x", "p_y", "q_w", "q_x", "q_y", "q_z")}
+    logs, _ = fly_fleet(path, tmp_path, "ORBIT_PAIR", DURATION)  # DO_SET_MODE, custom main mode 17
     return logs
 
 

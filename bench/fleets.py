@@ -30,6 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 from companion.planners import PLANNER_NAMES  # noqa: E402
 from missions import fleet_plots  # noqa: E402
+from missions.plots import save_figure  # noqa: E402
 from missions.campaign import load_campaign, trial_row, trial_scenario, trial_specs, write_trials  # noqa: E402
 from missions.fleet_metrics import fleet_series, formation_goal  # noqa: E402
 from missions.runner import run_scenario  # noqa: E402
@@ -132,7 +133,7 @@ def main(argv=None) -> int:
     goal = formation_goal(scenario.vehicles[0].params or {}, len(scenario.vehicles), 0.0)
     for name, figure in (("study_distances.png", fleet_plots.averages_figure(series, goal)),
                          ("study_paths.png", fleet_plots.top_view_figure(series, goal))):
-        print(f"wrote {fleet_plots.save(figure, args.figures / name)}")
+        print(f"wrote {save_figure(figure, args.figures / name)}")
     return 0
 
 

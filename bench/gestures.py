@@ -21,6 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from companion.gesture import GestureParams  # noqa: E402
 from missions import gesture_plots as plots  # noqa: E402
+from missions.plots import save_figure  # noqa: E402
 from missions.gesture_metrics import count_loops, heading_jumps  # noqa: E402
 from missions.runner import run_scenario  # noqa: E402
 from missions.scenario import load_scenario, scenario_from_dict  # noqa: E402
@@ -58,10 +59,10 @@ def main(argv=None) -> int:
     p = GestureParams()
     deg = math.degrees
     session = _log(run_scenario(load_scenario("gesture_session")))
-    written = [plots.save(plots.angle_figure(session, "roll", deg(p.phi_max), deg(p.phi_lim)), args.out / "roll.png"),
-               plots.save(plots.angle_figure(session, "pitch", deg(p.theta_max), deg(p.theta_lim)),
+    written = [save_figure(plots.angle_figure(session, "roll", deg(p.phi_max), deg(p.phi_lim)), args.out / "roll.png"),
+               save_figure(plots.angle_figure(session, "pitch", deg(p.theta_max), deg(p.theta_lim)),
                           args.out / "pitch.png"),
-               plots.save(plots.yaw_figure(session), args.out / "yaw.png")]
+               save_figure(plots.yaw_figure(session), args.out / "yaw.png")]
     print(f"session: reference pitch {session['tm_GST_THR'].min():.1f}..{session['tm_GST_THR'].max():.1f} deg, "
           f"roll {session['tm_GST_PHR'].min():.1f}..{session['tm_GST_PHR'].max():.1f} deg, "
           f"heading turned {session['tm_GST_PSR'].max():.0f} deg, largest heading step "
@@ -70,10 +71,10 @@ def main(argv=None) -> int:
         "airframe": "ardrone2", "position": [0.0, 0.0, 0.0], "mode": "GESTURE",
         "armband": {"script": GRIP_AND_LOCK, "start": 3.0}}]}, "gesture_grip_lock.toml")
     grip = _log(run_scenario(demo))
-    written += [plots.save(plots.lock_figure(grip), args.out / "lock.png"),
-                plots.save(plots.emg_figure(grip, p.emg_b), args.out / "emg.png")]
+    written += [save_figure(plots.lock_figure(grip), args.out / "lock.png"),
+                save_figure(plots.emg_figure(grip, p.emg_b), args.out / "emg.png")]
     loops = _log(run_scenario(load_scenario("gesture_loops")))
-    written.append(plots.save(plots.loops_figure(loops, deg(p.b_theta)), args.out / "loops.png"))
+    written.append(save_figure(plots.loops_figure(loops, deg(p.b_theta)), args.out / "loops.png"))
     print(f"loops: {count_loops(_quaternions(loops))} counted from the attitude, "
           f"{loops['tm_GST_DONE'].max():.0f} flown by the mode")
     for path in written:

@@ -32,6 +32,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from missions import track_plots  # noqa: E402
+from missions.plots import save_figure  # noqa: E402
 from missions.runner import run_scenario  # noqa: E402
 from missions.scenario import load_scenario, resolve_scenario_path, scenario_from_dict  # noqa: E402
 from vocabulary.toml_schema import read_toml  # noqa: E402
@@ -100,7 +101,7 @@ def hopf(doc: Path, figures: Path, duration: float | None, only: str | None = No
                     "axes": lambda: track_plots.hopf_axes(log, f"{name}: x, y, z against the generator"),
                     "stages": lambda: track_plots.hopf_timeline(log, m["hopf"], f"{name}: stages")}
             for kind in HOPF_FIGURES.get(name, ()):
-                track_plots.save(draw[kind](), figures / f"{name}_{kind}.png")
+                save_figure(draw[kind](), figures / f"{name}_{kind}.png")
         print(f"{name:16s} {controller or '':10s} {params or ''} {time.perf_counter() - started:.1f} s", file=sys.stderr)
     table = "\n".join(rows)
     _write_between(doc, HOPF_BEGIN, HOPF_END, table)
@@ -138,7 +139,7 @@ def fly_orbit(job) -> tuple[str, dict, list[str]]:
     orbit = next(iter(result.metrics.values()))["orbit"]
     if not orbit["planned"]:  # a flight cut shorter than the climb (--duration): nothing to draw
         return name, orbit, []
-    written = [str(track_plots.save(make(result), figures / f"{name}_{kind}.png"))
+    written = [str(save_figure(make(result), figures / f"{name}_{kind}.png"))
                for kind, make in (("top", track_plots.orbit_top_view), ("distances", track_plots.orbit_distances),
                                   ("axes", track_plots.orbit_axes))]
     return name, orbit, written

@@ -102,7 +102,7 @@ def plot_generic_summary(campaign, rows: list[dict], path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from missions.plots import _RC, _save
+    from missions.plots import _RC, save_figure
     summary = campaign.summary
     x, y, metric = summary["x"], summary["y"], summary["metric"]
     with rc_context(_RC):
@@ -120,4 +120,4 @@ def plot_generic_summary(campaign, rows: list[dict], path) -> Path:
         fig.suptitle(f"{campaign.name}: {won} of {len(rows)} trials succeed ({won / max(len(rows), 1):.1%}); "
                      f"success = {campaign.success}", fontsize=12, fontweight="bold")
         fig.tight_layout(rect=(0, 0, 1, 0.93))
-        return _save(fig, path)
+        return save_figure(fig, path)

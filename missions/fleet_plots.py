@@ -7,7 +7,7 @@ missions/fleet_metrics.py. Headless (Figure + FigureCanvasAgg, as missions/plots
                                               desired values and the safety distance c
     top_view_figure(runs, goal) -> Figure     Figs. 4.18-4.19: every trial's horizontal paths, the
                                               starts, the target and the circle of radius d_ip
-    save(fig, path)
+    (written with missions/plots.py save_figure)
 
 `runs` maps a method's name to its trials, each a dict with t (from the planning start, s),
 mean_between, mean_to_target (T,) and positions (T, n, 2), target (2,).
@@ -15,10 +15,8 @@ mean_between, mean_to_target (T,) and positions (T, n, 2), target (2,).
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from missions.fleet_metrics import FormationGoal
@@ -77,9 +75,3 @@ def top_view_figure(runs: dict[str, list[dict]], goal: FormationGoal) -> Figure:
     return fig
 
 
-def save(fig: Figure, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=110)
-    return path

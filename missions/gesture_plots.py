@@ -8,15 +8,13 @@ FigureCanvasAgg, as missions/plots.py).
     emg_figure(log, b) -> Figure                    sigma_EMG against b, and the trigger f3
     loops_figure(log, b_theta) -> Figure            the sequence (f_G1 regions), its state and rho,
                                                     the loops asked and flown, the attitude quaternion
-    save(fig, path)
+    (written with missions/plots.py save_figure)
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from companion.gesture import SEQ_WORDS
@@ -148,10 +146,4 @@ def loops_figure(log, b_theta: float) -> Figure:
     return fig
 
 
-def save(fig: Figure, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=110)
-    return path
 

@@ -196,7 +196,8 @@ def _style_3d(ax) -> None:
     ax.view_init(elev=28, azim=-58)
 
 
-def _save(fig: Figure, path: str | pathlib.Path) -> pathlib.Path:
+def save_figure(fig: Figure, path: str | pathlib.Path) -> pathlib.Path:
+    """Every figure of the project is written here: PNG at DPI, its directory made."""
     out = pathlib.Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     if not isinstance(fig.canvas, FigureCanvasAgg):
@@ -352,7 +353,7 @@ def plot_flight(
                        title=bool(title), before=metrics_start if shaded else None)
         _add_title(fig, title)
         _layout(fig, bool(title), legend=True)
-        return _save(fig, path)
+        return save_figure(fig, path)
 
 
 def _figure_legend(fig: Figure, est: bool, qd: bool, title: bool, before: float | None = None) -> None:
@@ -488,7 +489,7 @@ def plot_comparison(
 
         _add_title(fig, title)
         _layout(fig, bool(title))
-        return _save(fig, path)
+        return save_figure(fig, path)
 
 
 def _euler_zyx_deg(q: np.ndarray) -> np.ndarray:
@@ -547,7 +548,7 @@ def plot_euler_view(log: Mapping[str, np.ndarray], path: str | pathlib.Path, tit
         ax.set_xlabel("t (s)")
         _add_title(fig, title)
         _layout(fig, bool(title))
-        return _save(fig, path)
+        return save_figure(fig, path)
 
 
 def plot_mission(truth: Mapping[str, np.ndarray], waypoints, path: str | pathlib.Path, title: str = "") -> pathlib.Path:
@@ -579,4 +580,4 @@ def plot_mission(truth: Mapping[str, np.ndarray], waypoints, path: str | pathlib
         a.set_xlabel("t (s)")
         _add_title(fig, title)
         _layout(fig, bool(title))
-        return _save(fig, path)
+        return save_figure(fig, path)

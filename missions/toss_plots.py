@@ -27,7 +27,7 @@ from matplotlib.figure import Figure
 
 from missions.metrics import tilt_angles
 from missions.plots import _ACT, _QCOMP, _REF, _RC, CMP_FIGSIZE, _add_title, _align_hemisphere, \
-    _euler_zyx_deg, _group, _layout, _legend_top, _not_logged, _save, _sign_continuous
+    _euler_zyx_deg, _group, _layout, _legend_top, _not_logged, save_figure, _sign_continuous
 
 __all__ = ["plot_campaign_summary", "plot_toss", "plot_toss_campaign", "plot_toss_euler", "plot_toss_quaternion", "plot_toss_timeline",
            "toss_campaign_figure", "toss_euler_figure", "toss_instants", "toss_quaternion_figure",
@@ -84,7 +84,7 @@ def _rel_time(log: Mapping, metrics: Mapping) -> tuple[np.ndarray, np.ndarray]:
 
 def plot_toss_timeline(log: Mapping, metrics: Mapping, path, title: str = "") -> pathlib.Path:
     """Write toss_timeline_figure as a PNG; returns the path."""
-    return _save(toss_timeline_figure(log, metrics, title), path)
+    return save_figure(toss_timeline_figure(log, metrics, title), path)
 
 
 def toss_timeline_figure(log: Mapping, metrics: Mapping, title: str = "") -> Figure:
@@ -143,7 +143,7 @@ def _quaternions(log: Mapping) -> tuple[np.ndarray | None, np.ndarray | None]:
 
 def plot_toss_quaternion(log: Mapping, metrics: Mapping, path, title: str = "") -> pathlib.Path:
     """Write toss_quaternion_figure as a PNG; returns the path."""
-    return _save(toss_quaternion_figure(log, metrics, title), path)
+    return save_figure(toss_quaternion_figure(log, metrics, title), path)
 
 
 def toss_quaternion_figure(log: Mapping, metrics: Mapping, title: str = "") -> Figure:
@@ -177,7 +177,7 @@ def toss_quaternion_figure(log: Mapping, metrics: Mapping, title: str = "") -> F
 
 def plot_toss_euler(log: Mapping, metrics: Mapping, path, title: str = "") -> pathlib.Path:
     """Write toss_euler_figure as a PNG; returns the path."""
-    return _save(toss_euler_figure(log, metrics, title), path)
+    return save_figure(toss_euler_figure(log, metrics, title), path)
 
 
 def toss_euler_figure(log: Mapping, metrics: Mapping, title: str = "") -> Figure:
@@ -241,7 +241,7 @@ def _binned_rate(rows: Sequence[Mapping], key: str, bins: np.ndarray) -> tuple[n
 
 def plot_toss_campaign(rows: Sequence[Mapping], path, title: str = "", group: str = "method") -> pathlib.Path:
     """Write toss_campaign_figure as a PNG; returns the path."""
-    return _save(toss_campaign_figure(rows, title, group), path)
+    return save_figure(toss_campaign_figure(rows, title, group), path)
 
 
 def plot_campaign_summary(campaign, rows: Sequence[Mapping], path) -> pathlib.Path:

@@ -20,7 +20,7 @@ log has the target's true track as target_x, target_y):
     orbit_axes(result) -> Figure         Figs. 5.18-5.19, 5.23-5.24, 5.30-5.31, 5.27: x and y of each
                                          drone with the PSO reference p_i + h* (dotted) and the
                                          target; the yaw quaternion's q0 and q3
-    save(fig, path)
+    (written with missions/plots.py save_figure)
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from missions.fleet_plots import save
 from missions.track_metrics import orbit_series
 
 STAGE_LABELS = ("approach", "circle", "centre", "land", "landed")

@@ -15,6 +15,7 @@ from companion.modes.gesture import MAV_CMD_USER_1
 from companion.quat import euler_zyx
 from companion.reports import RESULT_ACCEPTED, RESULT_DENIED
 from missions.gesture_metrics import altitude_loss, count_loops, heading_jumps, headings
+from missions.plots import save_figure
 from missions.runner import run_scenario
 from missions.scenario import load_scenario, scenario_from_dict
 from vocabulary.toml_schema import ConfigError
@@ -270,7 +271,7 @@ def test_the_thesis_style_figures_draw_from_a_gesture_log(tmp_path):
     figures = {"pitch": figure, "yaw": plots.yaw_figure(log), "lock": plots.lock_figure(log),
                "emg": plots.emg_figure(log, 300.0), "loops": plots.loops_figure(log, 20.0)}
     for name, fig in figures.items():
-        assert plots.save(fig, tmp_path / f"{name}.png").stat().st_size > 10_000
+        assert save_figure(fig, tmp_path / f"{name}.png").stat().st_size > 10_000
 
 
 @pytest.mark.parametrize("rest,flown", [(6.0, 5), (0.5, 3)])

@@ -10,6 +10,7 @@ import pytest
 from companion.modes.orbit_pair import ORBIT_PAIR_MAIN, OrbitPair
 from companion.modes.registry import MODES
 from missions import track_plots
+from missions.plots import save_figure
 from missions.runner import run_scenario
 from missions.scenario import resolve_scenario_path, scenario_from_dict
 from vocabulary.toml_schema import read_toml
@@ -58,7 +59,7 @@ def test_a_pair_circles_a_static_ugv_opposite_each_other_fronts_on_it(tmp_path):
         assert np.all(log["tm_ORB_NEIGH"][late] == 1)
         assert np.all(np.abs(log["p_z"][late] - 1.0) < 0.1)  # z_d = ORB_ALT
     for make in (track_plots.orbit_top_view, track_plots.orbit_distances, track_plots.orbit_axes):
-        assert track_plots.save(make(result), tmp_path / f"{make.__name__}.png").stat().st_size > 10_000
+        assert save_figure(make(result), tmp_path / f"{make.__name__}.png").stat().st_size > 10_000
 
 
 def test_item4_the_printed_yaw_of_5_23_turns_the_front_away_from_the_target():

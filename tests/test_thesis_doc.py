@@ -156,10 +156,12 @@ def test_quoted_parameter_names_exist():
     import companion.control.common as common
     import companion.control.sliding_mode as sliding_mode
 
+    from companion.modes.registry import MODES
     from companion.vehicle import Vehicle
     params = {p.name for name in CONTROLLER_NAMES for p in vehicle_param_specs(name)}
     params |= {p.name for p in Vehicle.PARAMS}  # the flight logic's and its modes' (THROW's TH_*)
     params |= {p.name for name in PLANNER_NAMES if planner_module_exists(name) for p in planner_class(name).PARAMS}
+    params |= {value for mode in MODES for value in mode.TELEMETRY}  # the modes' NAMED_VALUE telemetry
     constants = {n for module in (common, sliding_mode) for n in vars(module) if n.isupper()}
 
     def known(token: str) -> bool:

@@ -22,7 +22,7 @@ bounded.py) is exactly that law for this reference (e_p = [−h*, p_z − z_d], 
 
 Telemetry: ORB_DTGT distance to the target (m), ORB_DPEER to the nearest peer (m), ORB_PHASE the
 angle about the target to the nearest neighbour on the circle (deg; 180 for a pair opposite each
-other), ORB_BEAR the angle between the front and the bearing to the target (deg), ORB_OMEGA the rate
+other), ORB_BEAR the angle between the front and the bearing to the target (deg), ORB_TURN the rate
 it turns about the target (rad/s, > 0 clockwise seen from above, as ORB_OMEGA > 0 asks), ORB_WSTEP
 the step ω_i of (5.18) this plan took (m; ORB_OMEGA while in formation, less when it is off),
 ORB_NEIGH the peers heard, ORB_COST Λ_i at h*.
@@ -65,7 +65,7 @@ class OrbitPair(Mode):
     PX4 = (ORBIT_PAIR_MAIN, 0)
     SELECTABLE = True
     ENTER_ON_ARMING = True
-    TELEMETRY = ("ORB_DTGT", "ORB_DPEER", "ORB_PHASE", "ORB_BEAR", "ORB_OMEGA", "ORB_WSTEP", "ORB_NEIGH",
+    TELEMETRY = ("ORB_DTGT", "ORB_DPEER", "ORB_PHASE", "ORB_BEAR", "ORB_TURN", "ORB_WSTEP", "ORB_NEIGH",
                  "ORB_COST")
     PARAMS = [*MODE_PARAMS, *PLANNER_PARAMS]
 
@@ -146,7 +146,7 @@ class OrbitPair(Mode):
         rx, ry = state.p[0] - target[0], state.p[1] - target[1]
         wx, wy = state.v[0] - target[2], state.v[1] - target[3]
         r2 = rx * rx + ry * ry
-        values["ORB_OMEGA"] = -(rx * wy - ry * wx) / r2 if r2 > 1e-6 else math.nan  # clockwise > 0
+        values["ORB_TURN"] = -(rx * wy - ry * wx) / r2 if r2 > 1e-6 else math.nan  # clockwise > 0
 
     # -- the position loop
 

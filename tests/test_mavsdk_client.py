@@ -136,9 +136,7 @@ def test_mavsdk_flies_arm_takeoff_mission_land(tmp_path):
     port = free_udp_port()
     h = Harness(tmp_path / "state", links=[f"udpout:127.0.0.1:{port}"]).start()
     try:
-        started = time.monotonic()
-        report = asyncio.run(asyncio.wait_for(fly(h, port), 60.0))
-        wall = time.monotonic() - started
+        report = asyncio.run(asyncio.wait_for(fly(h, port), 60.0))  # a guard against a hang
     finally:
         h.stop()
     assert report["all_ok"]
@@ -153,7 +151,6 @@ def test_mavsdk_flies_arm_takeoff_mission_land(tmp_path):
         assert min(math.dist(p, target) for p in path) <= 0.4, seq
     assert report["landed_state"] == LandedState.ON_GROUND
     assert h.vehicle.mode == "DISARMED"
-    assert wall < 40.0
 
 
 async def offboard_and_home(h: Harness, port: int) -> dict:

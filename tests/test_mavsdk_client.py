@@ -10,7 +10,6 @@ import contextlib
 import math
 import socket
 import sys
-import time
 from pathlib import Path
 
 import pytest

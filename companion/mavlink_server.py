@@ -49,7 +49,7 @@ from pathlib import Path
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
-from companion import identity, maintenance_commands  # noqa: E402
+from companion import gcs_allow, identity, maintenance_commands  # noqa: E402
 from companion.battery_telemetry import battery_status  # noqa: E402
 from companion.failsafe import battery_level  # noqa: E402
 from companion.param_store import MAV_PARAM_TYPE_INT32, ParamStore, ParamTable, atomic_write_json  # noqa: E402
@@ -62,6 +62,7 @@ from companion.mission_items import (  # noqa: E402
 from companion.reports import (  # noqa: E402
     RESULT_ACCEPTED, RESULT_DENIED, RESULT_FAILED, RESULT_UNSUPPORTED, CommandResult, Severity)
 from companion.quat import euler_zyx, heading  # noqa: E402
+from companion.signing import LinkSigning  # noqa: E402
 from companion.vehicle import Vehicle  # noqa: E402
 from vocabulary import mavlink_extra, px4_modes  # noqa: E402
 from firmware_bridge.base import ContactReport  # noqa: E402
@@ -175,10 +176,9 @@ _SENDING_UDP = ("udpout", "udpbcast")
 class _Peer:
     """One remote end of a link (a UDP address, a TCP connection): its own parser."""
 
-    def __init__(self, key, sysid: int, compid: int):
+    def __init__(self, key, server: "MavlinkServer"):
         self.key = key
-        self.parser = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
-        self.parser.robust_parsing = True
+        self.parser = server.signing.parser(server.sysid, server.compid)  # checks signatures with a key
         self.last_heard = 0.0
         self.writer = None  # TCP
 
@@ -189,6 +189,7 @@ class Link:
     def __init__(self, server: "MavlinkServer", spec: Connection, index: int):
         self.server, self.spec, self.index = server, spec, index
         self.mav = mavlink.MAVLink(None, srcSystem=server.sysid, srcComponent=server.compid)
+        server.signing.attach_sender(self.mav, index)  # signed with the key, when one is set
         self.peers: dict = {}
         self.intervals = {mid: 1.0 / hz for mid, hz in DEFAULT_STREAMS.items()}
         self.next_due: dict[int, float] = {}
@@ -221,7 +222,7 @@ class Link:
             raise LinkError(f"{spec.text!r}: cannot open ({exc.strerror or exc})") from None
         if spec.kind in _SENDING_UDP:  # one peer: the address we send to
             key = (spec.host, spec.port)
-            self.peers[key] = _Peer(key, self.server.sysid, self.server.compid)
+            self.peers[key] = _Peer(key, self.server)
         if spec.kind in ("udpin", *_SENDING_UDP):
             self.address = self._transport.get_extra_info("sockname")[:2]
         elif spec.kind == "tcpin":
@@ -235,7 +236,7 @@ class Link:
         from pymavlink import mavutil
         conn = mavutil.mavlink_connection(self.spec.device, baud=self.spec.baud)
         key = self.spec.device
-        peer = _Peer(key, self.server.sysid, self.server.compid)
+        peer = _Peer(key, self.server)
         peer.writer = conn
         self.peers[key] = peer
         self._serial = conn
@@ -279,7 +280,7 @@ class Link:
 
     async def _tcp_client(self, reader, writer) -> None:
         key = writer.get_extra_info("peername")
-        peer = _Peer(key, self.server.sysid, self.server.compid)
+        peer = _Peer(key, self.server)
         peer.writer = writer
         self.peers[key] = peer
         try:
@@ -312,16 +313,18 @@ class Link:
         now = self.server.now()
         if peer is None or now - peer.last_heard >= 10.0:  # someone new (or back): greet at once
             if peer is None:
-                peer = self.peers[key] = _Peer(key, self.server.sysid, self.server.compid)
+                peer = self.peers[key] = _Peer(key, self.server)
             self.next_due.clear()
         peer.last_heard = now
         try:
             msgs = peer.parser.parse_buffer(data) or []
         except mavlink.MAVError:
-            peer.parser = _Peer(key, self.server.sysid, self.server.compid).parser
+            peer.parser = _Peer(key, self.server).parser
             return
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
+                if msg.reason == "Invalid signature":
+                    self.server.signing_refused(peer, msg)
                 continue
             self.server.handle(self, peer, msg)
 
@@ -331,8 +334,20 @@ class Link:
             return [p for p in self.peers.values() if now - p.last_heard < 10.0]
         return list(self.peers.values())
 
-    def pack(self, msg) -> bytes:
-        buf = msg.pack(self.mav)
+    def pack(self, msg, first_bytes: bytes | None = None) -> bytes:
+        """The next frame of this link; `first_bytes`: the payload's first 4 bytes as given (a
+        byte-wise INT32 parameter whose bit pattern a Python float cannot carry), packed before the
+        CRC and the signature are made."""
+        if first_bytes is not None:  # pymavlink's own packing, given the payload with those bytes
+            pack_payload = msg._pack
+            msg._pack = lambda mav, crc_extra, payload, **kw: pack_payload(mav, crc_extra,
+                                                                           first_bytes + payload[4:], **kw)
+            try:
+                buf = msg.pack(self.mav)
+            finally:
+                del msg._pack  # the class's again
+        else:
+            buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         return buf
 
@@ -412,7 +427,7 @@ class _Cmd:
 
 class MavlinkServer:
     def __init__(self, vehicle: Vehicle, links: list[str], onboard=None, sysid: int = 1, compid: int = 1,
-                 state_dir: str | Path | None = None, tlog: bool = True):
+                 state_dir: str | Path | None = None, tlog: bool = True, signing: LinkSigning | None = None):
         if not 1 <= sysid <= 255:
             raise LinkError(f"system id {sysid} is not in 1..255")
         self.specs = [parse_connection(s) for s in links]  # fail before opening anything
@@ -420,6 +435,8 @@ class MavlinkServer:
         self.sysid, self.compid = sysid, compid
         vehicle.ctx.sysid = sysid  # the flight logic's own id (a fleet's planner tells itself from its peers)
         self.state_dir = Path(state_dir) if state_dir is not None else None
+        # MAVLink 2 signing of every link (companion/signing.py); without a key, off until a SETUP_SIGNING
+        self.signing = signing if signing is not None else LinkSigning.from_state_dir(None, None, self.state_dir)
         sources = []
         if onboard is not None:
             sources.append((onboard.params, onboard.set_param))
@@ -493,6 +510,8 @@ class MavlinkServer:
         for link in self.links:
             await link.close()
         self.links = []
+        if self.signing.enabled:
+            self.signing.save()
         if self.tlog is not None:
             self.tlog.close()
 
@@ -517,6 +536,8 @@ class MavlinkServer:
         now = self.now()
         vehicle = self.vehicle
         vehicle.check_links(now)
+        if self.signing.enabled:
+            self.signing.refresh()
         self._send_events()
         self._send_frame_news()
         self._check_upload(now)
@@ -794,7 +815,7 @@ class MavlinkServer:
 
     def handle(self, link: Link, peer: _Peer, msg) -> None:
         self.received_count += 1
-        if self.tlog is not None:
+        if self.tlog is not None and msg.get_type() != "SETUP_SIGNING":  # the key is never logged
             self.tlog.write(bytes(msg.get_msgbuf()))
         if msg.get_srcSystem() == self.sysid and msg.get_srcComponent() == self.compid:
             return  # our own packets coming back (a loop in the network)
@@ -805,6 +826,9 @@ class MavlinkServer:
         if target not in (0, self.sysid):
             return
         if getattr(msg, "target_component", 0) not in (0, self.compid) and msg.get_type() != "HEARTBEAT":
+            return
+        if msg.get_type() in gcs_allow.GUARDED_MESSAGES and not self._may_command(msg):
+            self._deny_sender(link, peer, msg)
             return
         try:
             handler(self, link, peer, msg)
@@ -822,8 +846,39 @@ class MavlinkServer:
             self._warned["internal:" + what] = now
             self.statustext(f"Internal error handling {what}: {type(exc).__name__}", Severity.ERROR)
 
+    # -- who may command (companion/signing.py, companion/gcs_allow.py)
+
+    def signing_refused(self, peer: _Peer, bad) -> None:
+        """A frame pymavlink's signing refused: counted, and told at most every 5 s per reason and message."""
+        name, sysid, why = self.signing.refusal(bad, peer.parser)
+        self._warn_once(f"signing:{why}:{name}", f"Signing: {why} {name} from system {sysid} ignored "
+                                          f"({self.signing.refused[why]} so far)")
+
+    def _may_command(self, msg) -> bool:
+        return gcs_allow.may_command(self.vehicle.params, msg.get_srcSystem())
+
+    def _deny_sender(self, link, peer, msg) -> None:
+        """A guarded message from a station GCS_ALLOW* does not list: DENIED where the protocol has
+        an answer (MISSION_ACK, PARAM_ERROR), and a STATUSTEXT with the reason (at most 1 a second)."""
+        kind, sysid = msg.get_type(), msg.get_srcSystem()
+        target = (sysid, msg.get_srcComponent())
+        if kind in ("MISSION_COUNT", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT"):
+            self._mission_ack(link, peer, target, MISSION_DENIED, getattr(msg, "mission_type", 0))
+        elif kind == "PARAM_SET":
+            name = _param_name(msg.param_id)
+            index = self.params.index(name) if name in self.params else -1
+            self._param_error(link, peer, msg, name, index, M.MAV_PARAM_ERROR_PERMISSION_DENIED)
+        self._warn_once(f"allow:{sysid}:{kind}", gcs_allow.denial_text(kind, sysid, self.vehicle.params), every=1.0)
+
+    def _on_setup_signing(self, link, peer, msg) -> None:
+        """SETUP_SIGNING (MAVLink's secure setup): accepted by the rule of companion/signing.py."""
+        host = peer.key[0] if isinstance(peer.key, tuple) else ""
+        setup_link = link.spec.kind == "serial" or str(host).startswith("127.") or host == "::1"
+        ok, text = self.signing.setup(msg, setup_link, self.vehicle.params["SIGN_SETUP"] >= 1)
+        self.statustext(text, Severity.INFO if ok else Severity.WARNING)
+
     def _on_heartbeat(self, link, peer, msg) -> None:
-        if msg.type == M.MAV_TYPE_GCS:
+        if msg.type == M.MAV_TYPE_GCS and self.signing.trusted(msg):  # an unsigned one does not hold the link
             self.vehicle.gcs_heartbeat(self.now())
 
     def _on_timesync(self, link, peer, msg) -> None:
@@ -860,6 +915,11 @@ class MavlinkServer:
             self._ack(cmd, last[1], link, peer)
             return
         handler = _COMMANDS.get(cmd.command)
+        if cmd.command not in _READ_COMMANDS and not self._may_command(msg):
+            text = gcs_allow.denial_text(f"Command {cmd.command}", cmd.source[0], self.vehicle.params)
+            self._warn_once(f"allow:{cmd.source[0]}:{cmd.command}", text, every=1.0)
+            self._ack(cmd, RESULT_DENIED, link, peer)
+            return
         if handler is None and cmd.command not in self._mode_commands:
             result = CommandResult(RESULT_UNSUPPORTED, "")
         else:
@@ -1104,9 +1164,7 @@ class MavlinkServer:
         links = [link] if link is not None else self.links
         logged = False
         for lk in links:
-            buf = lk.pack(msg)
-            if raw is not None:
-                buf = _patch_first_payload_bytes(buf, raw, msg.crc_extra)
+            buf = lk.pack(msg, raw)
             if lk.write(buf, peer) and self.tlog is not None and not logged:
                 self.tlog.write(buf)
                 logged = True
@@ -1422,6 +1480,8 @@ _BUILDERS = {
 # commands whose work is the answer: a retransmission asks for it again
 _ANSWERS = {M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUEST_PROTOCOL_VERSION,
             M.MAV_CMD_GET_HOME_POSITION, M.MAV_CMD_GET_MESSAGE_INTERVAL}
+# commands anyone may send (GCS_ALLOW*): they only read, or tune the asking link's streams
+_READ_COMMANDS = _ANSWERS | {M.MAV_CMD_SET_MESSAGE_INTERVAL}
 _ON_REQUEST_ONLY = {M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mavlink_extra.MAVLINK_MSG_ID_PROTOCOL_VERSION}  # never streamed
 
 _HANDLERS = {
@@ -1446,6 +1506,7 @@ _HANDLERS = {
     "MISSION_REQUEST": MavlinkServer._on_mission_request_float,
     "MISSION_CLEAR_ALL": MavlinkServer._on_mission_clear_all,
     "MISSION_SET_CURRENT": MavlinkServer._on_mission_set_current,
+    "SETUP_SIGNING": MavlinkServer._on_setup_signing,
 }
 
 _COMMANDS = {

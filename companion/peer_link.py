@@ -18,6 +18,10 @@ handed to the vehicle (`vehicle.hear`), exactly the path the bridge's contacts t
 the flight clock of the vehicle's last frame.  Our own system id (an echo) and every other message
 are ignored; a datagram with bad bytes is counted in `bad`.  Never raising.
 
+Signing: with a key (the process's `signing`, companion/signing.py) what goes out is signed by
+pymavlink with the peer link's own link id, and only frames signed with the key are heard (read by
+pymavlink's checking parser, replays refused); the rest count in `bad`.
+
 Transports (pymavlink grammar): `udpout:HOST:PORT` sends to a router (`quatstack peers`) and hears
 what it forwards on the same socket; `udpin:HOST:PORT` listens and sends to every address that has
 spoken to it (two companions can pair without a router).  The process (OnboardProcess) is asked for
@@ -29,6 +33,7 @@ from __future__ import annotations
 import asyncio
 import socket
 
+from companion.signing import PEER_LINK_ID
 from firmware_bridge.base import ContactReport
 from vocabulary import mavlink_codec as codec
 from vocabulary.connections import ConnectionStringError, parse_connection
@@ -93,6 +98,11 @@ class PeerLink(asyncio.DatagramProtocol):
         self.remote = remote  # udpout: where every datagram goes; None (udpin): to whoever spoke
         self.listeners: set = set()
         self.packer = codec.Packer(self.sysid, PEER_COMPID)
+        self.signing = getattr(process, "signing", None)  # companion/signing.py; None or no key: unsigned
+        self._signed_packer = None
+        if self.signing is not None:
+            self._signed_packer = self.signing.parser(self.sysid, PEER_COMPID)
+            self.signing.attach_sender(self._signed_packer, PEER_LINK_ID)
         self.transport = None
         self.sent = self.received = self.heard = self.bad = 0
         self._next = 0.0  # flight time of the next send
@@ -113,9 +123,15 @@ class PeerLink(asyncio.DatagramProtocol):
     def send_now(self) -> None:
         server = self.process.server
         parts = []
+        signed = self._signed()
         for mid in (codec.HEARTBEAT, codec.GLOBAL_POSITION_INT):
             msg = server.build(mid.id)
-            if msg is not None:
+            if msg is None:
+                continue
+            if signed:
+                parts.append(msg.pack(self._signed_packer))
+                self._signed_packer.seq = (self._signed_packer.seq + 1) % 256
+            else:
                 parts.append(self.packer.pack(mid, *(getattr(msg, name) for name in msg.fieldnames)))
         if not parts or self.transport is None or self.transport.is_closing():
             return
@@ -133,7 +149,7 @@ class PeerLink(asyncio.DatagramProtocol):
         self.received += 1
         if self.remote is None:
             self.listeners.add(addr)
-        reports, bad = reports_of(data, self.sysid)
+        reports, bad = self._signed_reports(data) if self._signed() else reports_of(data, self.sysid)
         if bad:
             self.bad += 1
         if not reports:
@@ -145,6 +161,26 @@ class PeerLink(asyncio.DatagramProtocol):
         for report in reports:
             vehicle.hear(t, report)
         self.heard += len(reports)
+
+    def _signed(self) -> bool:
+        return self.signing is not None and self.signing.enabled
+
+    def _signed_reports(self, data: bytes) -> tuple[list[ContactReport], int]:
+        """reports_of for a signed fleet: pymavlink's checking parser (a fresh one per datagram, which
+        holds whole frames), other systems' HEARTBEAT and GLOBAL_POSITION_INT signed with the key."""
+        reports, bad = [], 0
+        for msg in self.signing.parser(self.sysid, PEER_COMPID).parse_buffer(data) or ():
+            kind = msg.get_type()
+            if kind == "BAD_DATA":
+                bad += 1
+            elif msg.get_srcSystem() == self.sysid or not msg.get_signed():
+                continue
+            elif kind == "HEARTBEAT":
+                reports.append(ContactReport(msg.get_srcSystem(), kind=msg.type, status=msg.system_status))
+            elif kind == "GLOBAL_POSITION_INT":
+                reports.append(ContactReport(msg.get_srcSystem(), lat=msg.lat * 1e-7, lon=msg.lon * 1e-7,
+                                             alt=msg.alt * 1e-3, v=(msg.vx * 0.01, -msg.vy * 0.01, -msg.vz * 0.01)))
+        return reports, bad
 
     def error_received(self, exc) -> None:  # ICMP "port unreachable": the router is not up yet
         pass

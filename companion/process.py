@@ -35,6 +35,7 @@ from companion.control.base import VehicleModel
 from companion.local_frame import ORIGIN_FIXED, place_text
 from companion.mavlink_server import MavlinkServer
 from companion.onboard import Onboard
+from companion.signing import LinkSigning
 from companion.modes.registry import MODES
 from companion.tick import OnboardTick
 from companion.vehicle import Vehicle
@@ -44,16 +45,18 @@ async def run_onboard(model: VehicleModel, bridge, links: list[str], sysid: int 
                       state_dir: str | Path | None = None, controller: str = "state_feedback",
                       estimator: str = "auto", origin=None, use_truth: bool = False,
                       duration: float | None = None, on_tick=None, announce=None,
-                      params: dict | None = None, armband: str | None = None, peer: str | None = None) -> dict:
+                      params: dict | None = None, armband: str | None = None, peer: str | None = None,
+                      key: bytes | None = None, key_path: str | Path | None = None) -> dict:
     """Fly until the bridge closes, `duration` seconds of firmware time pass, or cancellation.
     origin: (lat deg, lon deg, alt m) fixes the local frame's origin (NAV_ORIGIN_SRC 1); None: auto.
     announce(text): the start-up line and what the sensors decided (estimator, origin), for a console.
     params: {NAME: value} set as a ground station's PARAM_SET would (kept in the state directory).
     armband: udpin:HOST:PORT where armband datagrams arrive (companion/armband_link.py); None: none.
     peer: the fleet's peer link, udpout:HOST:PORT (a `quatstack peers` router) or udpin:HOST:PORT.
+    key: the MAVLink 2 signing key of every link (companion/signing.py), read from key_path; None: none.
     Returns a small summary (ticks, last time, mode)."""
     process = OnboardProcess(model, bridge, links, sysid, state_dir, controller, estimator, origin, use_truth,
-                             announce=announce, armband=armband, peer=peer)
+                             announce=announce, armband=armband, peer=peer, key=key, key_path=key_path)
     for name, value in (params or {}).items():
         process.server.params.set(name, value)
     await process.start()
@@ -67,13 +70,16 @@ class OnboardProcess:
     def __init__(self, model: VehicleModel, bridge, links: list[str], sysid: int = 1,
                  state_dir: str | Path | None = None, controller: str = "state_feedback",
                  estimator: str = "auto", origin=None, use_truth: bool = False, modes=MODES, announce=None,
-                 armband: str | None = None, peer: str | None = None):
+                 armband: str | None = None, peer: str | None = None, key: bytes | None = None,
+                 key_path: str | Path | None = None):
         self.bridge, self.use_truth, self.announce = bridge, use_truth, announce
         self.armband_address = armband  # udpin:HOST:PORT of the armband datagrams, or None
         self.armband: ArmbandLink | None = None
         self.peer_address = peer  # the peer link's connection string, or None
         self.peer: PeerLink | None = None
         self.sysid = sysid
+        # one signing state for every server this process builds (a restart keeps its timestamps)
+        self.signing = LinkSigning.from_state_dir(key, key_path, state_dir)
         self._build_args = (model, links, sysid, state_dir, controller, estimator, origin, modes)
         self.tick: OnboardTick | None = None
         self.restarts = 0
@@ -85,7 +91,8 @@ class OnboardProcess:
         model, links, sysid, state_dir, controller, estimator, origin, modes = self._build_args
         self.onboard = Onboard(model, controller, estimator)
         self.vehicle = Vehicle(model, origin_params(origin) if origin is not None else None, modes=modes)
-        self.server = MavlinkServer(self.vehicle, links, onboard=self.onboard, sysid=sysid, state_dir=state_dir)
+        self.server = MavlinkServer(self.vehicle, links, onboard=self.onboard, sysid=sysid, state_dir=state_dir,
+                                    signing=self.signing)
         self.server.on_reboot = self.request_restart
 
     def _new_tick(self) -> OnboardTick:
@@ -108,6 +115,9 @@ class OnboardProcess:
             if self.armband is not None:
                 host, port = self.armband.address
                 self.announce(f"armband: listening on udp {host}:{port} (quatstack armband --to udp:{host}:{port})")
+            signing = self.signing
+            self.announce(f"signing: MAVLink 2 signing of every link, key {signing.key_path or 'given'}" if signing.enabled
+                          else "signing: off (no --key): every link accepts unsigned commands")
             if self.peer is not None:
                 host, port = self.peer.address
                 self.announce(f"peers: {self.peer_address} from udp {host}:{port}, PEER_RATE "

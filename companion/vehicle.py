@@ -30,8 +30,8 @@ from __future__ import annotations
 
 import math
 
-from companion import (armband, contacts, failsafe, health, landing_detector, level_calibration, local_frame,
-                       mission_items, target_estimate)
+from companion import (armband, contacts, failsafe, gcs_allow, health, landing_detector, level_calibration,
+                       local_frame, mission_items, target_estimate)
 from companion.control.base import Reference, VehicleModel, VehicleState
 from companion.health import sensors_ok
 from companion.loops import PLANNER_LOOP_PARAM, POSITION_LOOP_PARAM
@@ -50,6 +50,7 @@ MAV_STATE_BOOT, MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL, MAV_STA
 
 _SHARED_PARAMS = (context.PARAMS + health.PARAMS + landing_detector.PARAMS + failsafe.PARAMS + mission_items.PARAMS
                   + local_frame.PARAMS + contacts.PARAMS + target_estimate.PARAMS + level_calibration.PARAMS + armband.ARMBAND_PARAMS
+                  + gcs_allow.PARAMS
                   + [POSITION_LOOP_PARAM, PLANNER_LOOP_PARAM])
 
 

@@ -211,12 +211,20 @@ def cmd_up(args) -> int:
     import signal
     import time
     from missions.launcher import Launch, LaunchError
+    from companion.signing import KeyFileError, key_from_option
+    try:
+        created = key_from_option(args.key, create=True)[1] if args.key is not None else False
+    except KeyFileError as exc:
+        print(f"quatstack up: error: --key: {exc}", file=sys.stderr)
+        return 2
+    if created:
+        print(f"up: created the signing key file {args.key} (0600); give it to `quatstack gcs --key`")
     try:
         launch = Launch(args.scenario, speed=args.speed, realtime=args.realtime, gcs_port=args.gcs_port,
                         api_base=args.api_port, sim_base=args.sim_port, state_root=args.state_dir,
                         truth_dir=args.truth_log, cpus=args.cpus, armband_base=args.armband_port,
                         armband=not args.no_armband, peers=False if args.no_peers else None,
-                        peer_port=args.peer_port, targets_port=args.targets_port)
+                        peer_port=args.peer_port, targets_port=args.targets_port, key_file=args.key)
     except LaunchError as exc:  # a bad --cpus list
         print(f"quatstack up: error: --cpus: {exc}", file=sys.stderr)
         return 2
@@ -244,6 +252,8 @@ def cmd_up(args) -> int:
     if launch.targets_port:
         print(f"  ground targets: udp 127.0.0.1:{launch.targets_port}  (systems 200.., MANUAL_CONTROL to one drives it; "
               f"MAVProxy --master=udpout:127.0.0.1:{launch.targets_port})")
+    if args.key is not None:
+        print(f"  signing: every companion's links with the key in {args.key} (quatstack gcs --key {args.key})")
     print(f"  logs: {launch.state_root} (sitl.log, companion-sysN.log{', peers.log' if launch.peers else ''})")
     print("Ctrl-C (or SIGTERM) stops everything.", flush=True)
     stop = []
@@ -339,6 +349,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "to one drives it (default 14590)")
     up.add_argument("--no-peers", action="store_true", help="no peer router, no --peer, even for a fleet")
     up.add_argument("--state-dir", default=None, help="parameters, missions, tlogs and logs per vehicle")
+    up.add_argument("--key", default=None, metavar="FILE",
+                    help="every companion signs its links with the MAVLink 2 signing key in FILE (created "
+                         "owner-only when missing; `quatstack gcs --key FILE` signs too); default: no key")
     up.add_argument("--truth-log", default=None, metavar="DIR", help="write ground truth CSVs here on exit")
     up.add_argument("--cpus", default="none", metavar="LIST",
                     help="pin the simulator and every companion to these CPUs, e.g. 0 or 0,1 or 0-3 (Linux). "

@@ -74,6 +74,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="the fleet's peer link: our HEARTBEAT + GLOBAL_POSITION_INT go out at PEER_RATE Hz and "
                         "the other drones' come in as contacts; udpout:HOST:PORT (`quatstack peers`) or "
                         "udpin:HOST:PORT (docs/FLEETS.md); default: none")
+    p.add_argument("--key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing of every link with the key in FILE (its first line a passphrase, as "
+                        "MAVProxy's `signing key`; created owner-only with a random one when missing); unsigned "
+                        "commands are then ignored (docs/mavlink.md, \"Signing\"); default: no key")
     p.add_argument("--duration", type=positive_float, default=None, metavar="S",
                    help="stop after S seconds of firmware time")
     p.set_defaults(func=run)
@@ -82,6 +86,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     from companion.armband_link import ArmbandLinkError, armband_address
+    from companion.signing import KeyFileError, key_from_option
     from companion.peer_link import PeerLinkError, peer_address
     from companion.control import CONTROLLER_NAMES
     from firmware_bridge import BridgeError, make_bridge
@@ -96,9 +101,16 @@ def run(args) -> int:
             armband_address(args.armband)
         if args.peer is not None:
             peer_address(args.peer)
+        key, created = key_from_option(args.key, create=True) if args.key is not None else (None, False)
     except (argparse.ArgumentTypeError, ArmbandLinkError, PeerLinkError) as exc:
         print(f"quatstack companion: error: {exc}", file=sys.stderr)
         return 2
+    except KeyFileError as exc:
+        print(f"quatstack companion: error: --key: {exc}", file=sys.stderr)
+        return 2
+    if created:
+        print(f"companion sys{args.sysid}: created the signing key file {args.key} (0600); give the same file "
+              f"to `quatstack gcs --key`", flush=True)
     if args.controller not in CONTROLLER_NAMES:
         print(f"quatstack companion: error: --controller: {args.controller!r} is not one of "
               f"{', '.join(CONTROLLER_NAMES)}", file=sys.stderr)
@@ -134,7 +146,7 @@ def run(args) -> int:
             vehicle_model(airframe), bridge, links, sysid=args.sysid, state_dir=state_dir,
             controller=args.controller, estimator=args.estimator, origin=origin, use_truth=args.truth,
             duration=args.duration, params=dict(args.param), armband=args.armband,
-            peer=args.peer,
+            peer=args.peer, key=key, key_path=args.key,
             announce=lambda text: print(f"companion sys{args.sysid}: {text}", flush=True))))
     except (BridgeError, LinkError, ArmbandLinkError, PeerLinkError) as exc:
         print(f"quatstack companion: error: {exc}", file=sys.stderr)

@@ -88,6 +88,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     gcs.add_argument("--client", choices=("pymavlink", "mavsdk"), default="pymavlink",
                      help="MAVLink client: pymavlink (default, every subcommand) or MAVSDK's native v4 "
                           f"binding ({', '.join(MAVSDK_COMMANDS)})")
+    gcs.add_argument("--key", default=None, metavar="FILE",
+                     help="sign with the MAVLink 2 signing key in FILE (the vehicle's `quatstack companion --key` "
+                          "file; only signed frames are then read; docs/mavlink.md, \"Signing\")")
     gcs.add_argument("--timeout", type=positive_float, default=5.0, metavar="S",
                      help="seconds to wait for the vehicle and for each reply, retries included (default 5)")
     sub = gcs.add_subparsers(dest="gcs_command", metavar="SUBCOMMAND")
@@ -210,13 +213,17 @@ def run(args) -> int:
         mission = read_mission(args.file) if args.gcs_command in ("upload", "fly") else None
         if args.gcs_command == "mode":
             parse_mode(args.name)  # a typo is reported before connecting
+        key = _key(args)
         if args.client == "mavsdk":
+            if key is not None:
+                raise GcsUsageError("--client mavsdk cannot sign: MAVSDK 4.x's Python binding has no signing "
+                                    "API; use the default pymavlink client with --key")
             if args.gcs_command not in MAVSDK_COMMANDS:
                 raise GcsUsageError(f"--client mavsdk does {', '.join(MAVSDK_COMMANDS)}; "
                                     f"use the default pymavlink client for {args.gcs_command}")
             from missions.gcs_mavsdk import run_mavsdk
             return run_mavsdk(args, mission)
-        return _run_pymavlink(args, mission)
+        return _run_pymavlink(args, mission, key)
     except (MissionFileError, GcsUsageError) as exc:
         print(f"quatstack gcs: error: {exc}", file=sys.stderr)
         return 2
@@ -227,10 +234,22 @@ def run(args) -> int:
         return 130
 
 
-def _run_pymavlink(args, mission) -> int:
+def _key(args) -> bytes | None:
+    """The signing key of --key FILE (None without); GcsUsageError for a missing or open file."""
+    if args.key is None:
+        return None
+    from companion.signing import KeyFileError, read_key_file
+    from missions.gcs_client import GcsUsageError
+    try:
+        return read_key_file(args.key)
+    except KeyFileError as exc:
+        raise GcsUsageError(f"--key: {exc}") from None
+
+
+def _run_pymavlink(args, mission, key: bytes | None = None) -> int:
     from missions.gcs_client import GcsClient, downloaded_mission, enum_name
     from missions.mission_files import format_wpl, write_mission
-    gcs = GcsClient(args.connect, sysid=args.sysid, timeout=args.timeout, log=_note)
+    gcs = GcsClient(args.connect, sysid=args.sysid, timeout=args.timeout, log=_note, key=key)
     with gcs:
         command = args.gcs_command
         if command == "upload":

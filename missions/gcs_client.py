@@ -137,12 +137,17 @@ def check_connection(text: str) -> Connection:
         raise GcsUsageError(f"--connect {exc}") from None
 
 
-def open_connection(text: str):
-    """Open a pymavlink connection as this ground station (system 255, component 190)."""
+def open_connection(text: str, key: bytes | None = None):
+    """Open a pymavlink connection as this ground station (system 255, component 190); with a
+    signing key (32 bytes, companion/signing.py's key files) everything sent is signed and only
+    frames signed with the key are read (pymavlink's signing: a vehicle that cannot sign is not heard)."""
     device, kwargs = check_connection(text).mavutil_args()
     try:
-        return mavutil.mavlink_connection(device, source_system=GCS_SYSTEM_ID,
+        conn = mavutil.mavlink_connection(device, source_system=GCS_SYSTEM_ID,
                                           source_component=GCS_COMPONENT_ID, retries=1, **kwargs)
+        if key is not None:
+            conn.setup_signing(key, sign_outgoing=True)
+        return conn
     except OSError as exc:
         raise GcsError(f"--connect {text!r}: {exc.strerror or exc}") from None
     except Exception as exc:  # pyserial's SerialException, pymavlink's ValueErrors
@@ -530,11 +535,12 @@ class GcsClient:
 
     def __init__(self, connect: str = DEFAULT_CONNECTION, sysid: int | None = None, timeout: float = 5.0,
                  retry_interval: float | None = None, log: Callable[[str], None] | None = None,
-                 heartbeat_interval: float = 1.0):
+                 heartbeat_interval: float = 1.0, key: bytes | None = None):
         if timeout <= 0:
             raise GcsUsageError(f"--timeout {timeout:g}: must be > 0")
         check_connection(connect)
         self.connect_string = connect
+        self.key = key  # MAVLink 2 signing key (None: unsigned)
         self.wanted_sysid = sysid
         self.timeout = float(timeout)
         self.retry_interval = retry_interval if retry_interval is not None else max(0.05, min(1.0, timeout / 4))
@@ -558,7 +564,7 @@ class GcsClient:
 
     def open(self) -> Telemetry:
         """Open the connection and wait for the vehicle's HEARTBEAT."""
-        self.conn = open_connection(self.connect_string)
+        self.conn = open_connection(self.connect_string, self.key)
         return self.wait_vehicle()
 
     def close(self) -> None:
@@ -591,7 +597,8 @@ class GcsClient:
             self.state.update(msg, time.monotonic())
             return self.state
         who = f"system {self.wanted_sysid}" if self.wanted_sysid is not None else "any vehicle"
-        raise GcsTimeout(f"no HEARTBEAT from {who} on {self.connect_string} within {self.timeout:g} s")
+        signed = " signed with the --key" if self.key is not None else ""
+        raise GcsTimeout(f"no HEARTBEAT{signed} from {who} on {self.connect_string} within {self.timeout:g} s")
 
     # -- the pump ---------------------------------------------------------------------------
     def _send_heartbeat_if_due(self) -> None:

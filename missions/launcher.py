@@ -16,6 +16,7 @@ rate as PEER_RATE (`peers=False`: no router; True: one even for a single vehicle
 Ground targets: a scenario with `[[targets]]` gets them as MAVLink systems for ground stations on
 UDP 127.0.0.1:targets_port (free by default; `quatstack up` asks for 14590), where a joystick's
 MANUAL_CONTROL to a target's system id drives it (`quatstack sitl --targets-link`).
+With `key_file`, every companion signs its links with that key (`--key`; companion/signing.py).
 Children are started with this Python; stopping (or a crash of any child) stops them all.
 
 Logs: each child writes to its own file in the state directory (sitl.log, companion-sysN.log),
@@ -114,7 +115,8 @@ class Launch:
                  state_root: str | Path | None = None, truth_dir: str | Path | None = None,
                  extra_links: list[str] = (), quiet: bool = True, duration: float | None = None,
                  cpus=None, sim_cpus=None, armband_base: int | None = None, armband: bool = True,
-                 peers: bool | None = None, peer_port: int | None = None, targets_port: int | None = None):
+                 peers: bool | None = None, peer_port: int | None = None, targets_port: int | None = None,
+                 key_file: str | Path | None = None):
         self.path = resolve_scenario_path(scenario)
         self.scenario = load_scenario(self.path)  # fail early, with the loader's one-line errors
         self.speed, self.realtime = speed, realtime
@@ -133,6 +135,7 @@ class Launch:
         self.state_root = Path(state_root) if state_root else Path.home() / ".local" / "state" / "quatstack"
         self.truth_dir = Path(truth_dir) if truth_dir else None
         self.extra_links = list(extra_links)
+        self.key_file = key_file  # every companion signs its links with this key file (--key)
         self.quiet = quiet
         self.duration = duration  # simulated seconds after which the simulator stops (None: never)
         self.procs: list[subprocess.Popen] = []
@@ -210,6 +213,8 @@ class Launch:
                 args += ["--param", f"{name}={value!r}"]  # the scenario's [vehicles.params]
             if self.armband_ports:
                 args += ["--armband", f"udpin:127.0.0.1:{self.armband_ports[i]}"]
+            if self.key_file is not None:
+                args += ["--key", str(self.key_file)]
             if spec.mocap is None and spec.estimator != "ins":
                 args.append("--truth")  # no motion capture: fly on ground truth (ins flies on its sensors)
             for link in links:

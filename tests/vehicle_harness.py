@@ -46,10 +46,12 @@ class Harness:
     def __init__(self, state_dir: str | Path, links: list[str] | None = None, controller: str = "state_feedback",
                  airframe: str = "thesis_quad", params: dict | None = None, speed: float | None = None,
                  sysid: int = 1, mocap_rate: float | None = 100.0, gps: bool = True, start_position=(0.0, 0.0, 0.0),
-                 modes=MODES, fixed_origin: bool = True, armband: str | None = None, peer: str | None = None):
+                 modes=MODES, fixed_origin: bool = True, armband: str | None = None, peer: str | None = None,
+                 key: bytes | None = None):
         self.state_dir = Path(state_dir)
         self.armband = armband  # udpin:HOST:PORT of the process's armband socket (None: none)
         self.peer = peer  # the process's peer link (companion/peer_link.py), None: none
+        self.key = key  # the MAVLink 2 signing key of every link (companion/signing.py), None: none
         self.links = links or ["udpin:127.0.0.1:0"]
         self.controller, self.airframe, self.params = controller, airframe, dict(params or {})
         self.speed, self.sysid, self.mocap_rate, self.gps = speed, sysid, mocap_rate, gps
@@ -145,7 +147,7 @@ class Harness:
                                       state_dir=self.state_dir, controller=vs.controller,
                                       estimator=vs.estimator if self.mocap_rate is not None else "auto",
                                       origin=ORIGIN if self.fixed_origin else None, modes=self.modes,
-                                      armband=self.armband, peer=self.peer)
+                                      armband=self.armband, peer=self.peer, key=self.key)
 
     async def _main(self) -> None:
         self.loop = asyncio.get_running_loop()
@@ -174,10 +176,11 @@ class MiniGcs(GcsClient):
     that return their MAV_RESULT instead of raising, waits that fail the test, message-level
     mission transfers (legacy items, skipped items) and PARAM_VALUEs as received."""
 
-    def __init__(self, port: int, heartbeats: bool = True, connection: str | None = None, timeout: float = 3.0):
+    def __init__(self, port: int, heartbeats: bool = True, connection: str | None = None, timeout: float = 3.0,
+                 key: bytes | None = None):
         super().__init__(connection or f"udpout:127.0.0.1:{port}", sysid=1, timeout=timeout,
-                         heartbeat_interval=1.0 if heartbeats else math.inf)
-        self.conn = open_connection(self.connect_string)
+                         heartbeat_interval=1.0 if heartbeats else math.inf, key=key)
+        self.conn = open_connection(self.connect_string, key)
         self.mav = self.conn.mav
         self.state = Telemetry(sysid=1, compid=1)  # the vehicle under test
         self.last: dict = {}

@@ -39,11 +39,11 @@ def free_udp_port() -> int:
 
 
 class MavproxyProcess:
-    def __init__(self, port: int, cwd: Path):
+    def __init__(self, port: int, cwd: Path, modules: str = "log,wp,param,arm,mode,cmdlong,misc"):
         self.lines: list[str] = []
         self.proc = subprocess.Popen(
             [sys.executable, MAVPROXY, f"--master=udpin:127.0.0.1:{port}", "--no-state", "--nowait",
-             "--default-modules=log,wp,param,arm,mode,cmdlong,misc"],
+             f"--default-modules={modules}"],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=cwd,
             env={**os.environ, "MAVLINK20": "1"})
         threading.Thread(target=self._read, daemon=True).start()

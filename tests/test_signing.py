@@ -258,3 +258,31 @@ def test_signing_state_survives_a_corrupt_file(tmp_path):
     assert s.enabled and s.state.timestamp > 0
     s.save()
     assert json.loads((tmp_path / "signing.json").read_text())["timestamp"] >= s.state.timestamp - 1
+
+
+def test_mavproxy_sets_up_signing_and_signs(tmp_path):
+    """MAVProxy's signing module against the vehicle: `signing setup PASS` (SETUP_SIGNING from this
+    computer) sets the vehicle's key; with signing off locally its `arm throttle` is ignored, with
+    `signing key PASS` (the same passphrase a key file holds) it is accepted."""
+    from test_mavproxy import MAVPROXY, MavproxyProcess, free_udp_port
+    if MAVPROXY is None:
+        pytest.skip("mavproxy.py not installed")
+    port = free_udp_port()
+    h = Harness(tmp_path / "state", links=[f"udpout:127.0.0.1:{port}"]).start()
+    mp = MavproxyProcess(port, tmp_path, modules="arm,cmdlong,misc,signing")
+    try:
+        mp.expect("Detected vehicle 1:1", 15.0)
+        mp.send("signing setup quatstack-test-pass", "Setup signing key")
+        mp.expect("Signing: new key set")
+        assert h.server.signing.enabled
+        assert h.server.signing.state.secret_key == key_of_passphrase("quatstack-test-pass")
+        mp.send("signing disable", "Disabled signing")
+        mp.send("arm throttle", "unsigned COMMAND_LONG from system 255 ignored")
+        assert not h.vehicle.armed
+        mp.send("signing key quatstack-test-pass", "Setup signing key")
+        mp.send("arm throttle", "COMPONENT_ARM_DISARM: ACCEPTED")
+        assert h.vehicle.armed
+        mp.send("disarm", "COMPONENT_ARM_DISARM: ACCEPTED")
+    finally:
+        mp.close()
+        h.stop()

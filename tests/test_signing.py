@@ -20,7 +20,7 @@ from pymavlink.dialects.v20 import common as m  # noqa: E402
 from companion.signing import (KeyFileError, LinkSigning, create_key_file, key_of_passphrase,  # noqa: E402
                                read_key_file)
 from missions import gcs_cli  # noqa: E402
-from vehicle_harness import Harness, MiniGcs  # noqa: E402
+from vehicle_harness import ORIGIN, Harness, MiniGcs  # noqa: E402
 
 KEY = key_of_passphrase("correct horse battery staple")
 OTHER_KEY = key_of_passphrase("wrong")
@@ -285,4 +285,37 @@ def test_mavproxy_sets_up_signing_and_signs(tmp_path):
         mp.send("disarm", "COMPONENT_ARM_DISARM: ACCEPTED")
     finally:
         mp.close()
+        h.stop()
+
+
+def test_mavsdk_hears_a_signed_vehicle_but_cannot_command_it(tmp_path):
+    """MAVSDK 4.x's Python binding has no signing API (docs/mavlink.md, "Signing"): against a vehicle
+    with a key it still finds the autopilot and reads its telemetry, and its commands are ignored."""
+    mavsdk = pytest.importorskip("mavsdk.asyncio")
+    import asyncio
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.plugins.action import ActionError
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+    from test_mavproxy import free_udp_port
+    port = free_udp_port()
+    h = Harness(tmp_path / "state", key=KEY, links=[f"udpout:127.0.0.1:{port}"]).start()
+
+    async def session():
+        cfg = mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
+        async with mavsdk.Mavsdk(cfg) as mav:
+            await mav.add_any_connection(f"udpin://127.0.0.1:{port}")
+            system = await mav.first_autopilot(timeout_s=10.0)
+            assert system is not None, "MAVSDK found no autopilot"
+            telemetry = TelemetryAsync(system)
+            async for position in telemetry.subscribe_position():
+                break
+            with pytest.raises(ActionError, match="TIMEOUT"):  # no COMMAND_ACK: the command was ignored
+                await ActionAsync(system).arm()
+            return position
+
+    try:
+        position = asyncio.run(asyncio.wait_for(session(), 30.0))
+        assert abs(position.latitude_deg - ORIGIN[0]) < 1e-3
+        assert not h.vehicle.armed and h.server.signing.refused["unsigned"] >= 1
+    finally:
         h.stop()

@@ -187,6 +187,7 @@ BENCH = {
     ".venv/bin/python bench/tracking.py --hopf": "--hopf --duration 3 --doc {tmp}/TRACKING.md --figures {tmp}/figures",
     ".venv/bin/python bench/tracking.py --orbit":
         "--orbit --duration 5 --workers 1 --doc {tmp}/TRACKING.md --figures {tmp}/figures",
+    ".venv/bin/python bench/signing.py --frames 100000": "--frames 400 --every 100 --number 50",
 }
 # what each benchmark's table starts with (its header line; one of them, for a script of several tables)
 BENCH_TABLE = {
@@ -197,6 +198,7 @@ BENCH_TABLE = {
     "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)", "gestures.py": "session: reference pitch",
     "fleets.py": "| method | converged", "tracking.py": ("| scenario | radius", "| scenario | drones"),
     "pirouette.py": "lost max m", "formation_scenarios.py": "| scenario | agents",
+    "signing.py": "| attacker's form",
 }
 
 # Commands that run to their end, as written, in the scratch directory (test_finishing_commands).

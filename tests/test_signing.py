@@ -17,8 +17,8 @@ import pytest
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import common as m  # noqa: E402
 
-from companion.signing import (KeyFileError, LinkSigning, create_key_file, key_of_passphrase,  # noqa: E402
-                               read_key_file)
+from companion.signing import (KeyFileError, LinkSigning, create_key_file, key_from_option,  # noqa: E402
+                               key_of_passphrase, read_key_file)
 from missions import gcs_cli  # noqa: E402
 from vehicle_harness import ORIGIN, Harness, MiniGcs  # noqa: E402
 
@@ -80,6 +80,8 @@ def test_unsigned_ground_station_hears_telemetry_but_cannot_command(signed):
         assert g._wait(("MISSION_REQUEST_INT", "MISSION_REQUEST"), 0.5) is None
         assert h.vehicle.params["MIS_TAKEOFF_ALT"] == before
         assert h.server.signing.refused["unsigned"] == tries + 2
+        # its HEARTBEATs are read (discovery) but do not hold the GCS link for the GCS-loss failsafe
+        assert h.call(lambda: h.vehicle.manager.failsafes.gcs_last) is None
     finally:
         g.close()
 
@@ -95,6 +97,7 @@ def test_wrong_key_is_refused_and_the_right_key_commands(signed):
         assert h.server.signing.refused.get("wrongly signed", 0) >= 1 or right.wait_text("wrongly signed", 6.0)
         assert not h.vehicle.armed
         assert right.command(ARM, 1) == m.MAV_RESULT_ACCEPTED and h.vehicle.armed
+        assert h.call(lambda: h.vehicle.manager.failsafes.gcs_last) is not None  # a signed HEARTBEAT holds it
         assert right.command(ARM, 0) == m.MAV_RESULT_ACCEPTED and not h.vehicle.armed
         assert right.param_set("MIS_TAKEOFF_ALT", 3.5).param_value == pytest.approx(3.5)
     finally:
@@ -240,6 +243,11 @@ def test_key_files(tmp_path):
         read_key_file(raw)
     with pytest.raises(KeyFileError, match="does not exist"):
         read_key_file(tmp_path / "missing.key")
+    fresh = tmp_path / "fresh.key"  # what `--key FILE` of `companion` and `up` do with a missing file
+    assert key_from_option(fresh, create=True) == (read_key_file(fresh), True)
+    assert key_from_option(fresh, create=True) == (read_key_file(fresh), False)
+    with pytest.raises(KeyFileError, match="does not exist"):
+        key_from_option(tmp_path / "absent.key", create=False)
 
 
 def test_gcs_key_option_errors_are_one_line(tmp_path, capsys):

@@ -83,7 +83,7 @@ def frames_in_tlog(path: Path, sysid: int) -> int:
 
 def attack(frames: int, every: int, rate: float) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
-        h = Harness(Path(tmp) / "state", key=KEY).start()
+        h = Harness(Path(tmp) / "state", key=KEY, speed=1.0).start()  # real time: no CPU spent racing ahead
         real = MiniGcs(h.port, timeout=3.0, key=KEY)
         try:
             real.connect()

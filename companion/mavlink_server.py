@@ -29,7 +29,12 @@ Frames: the Vehicle is in the thesis frame; everything on the wire is NED/FRD, c
 firmware_bridge.frames.  Clocks: telemetry, link timeouts and mission-transfer retries run on the
 event loop's monotonic clock (the link clock); time_boot_ms is the flight clock (vehicle.t).
 
-State directory: params.json (non-default parameters), mission.json (the stored mission) and one
+Signing (companion/signing.py): every link packs with the shared signing state and each peer's
+parser checks what it reads; a refused frame is counted and told in a rate-limited STATUSTEXT.
+GCS_ALLOW1..4 (companion/gcs_allow.py) guard the commanding messages.
+
+State directory: params.json (non-default parameters), mission.json (the stored mission),
+signing.json (signing timestamps; signing.key after a SETUP_SIGNING without --key) and one
 .tlog per run (8-byte big-endian UNIX microseconds, then the raw packet; every packet received and
 every packet sent, readable by pymavlink's mavlogdump.py).
 """

@@ -86,15 +86,17 @@ def read_key_file(path: str | Path) -> bytes:
     return key_of_passphrase(line)
 
 
-def _write_private(path: Path, text: str) -> None:
-    """Write `text` to `path` atomically (temporary file, fsync, rename), owner-only from the start."""
+def _write_private(path: Path, text: str, sync: bool = True) -> None:
+    """Write `text` to `path` atomically (temporary file, fsync unless not `sync`, rename), owner-only
+    from the start."""
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
     try:
         os.fchmod(fd, 0o600)  # O_CREAT's mode is masked by the umask; a stale file keeps its own
         os.write(fd, text.encode("utf-8"))
-        os.fsync(fd)
+        if sync:
+            os.fsync(fd)
     finally:
         os.close(fd)
     os.replace(tmp, path)
@@ -260,7 +262,9 @@ class LinkSigning:
         if path is None:
             return
         streams = [[*stream, stamp] for stream, stamp in self.state.stream_timestamps.items()]
-        _write_private(path, json.dumps({"timestamp": self.state.timestamp, "streams": streams}))
+        # no fsync: this runs on the flight loop, and an SD card's fsync can stall it; a file lost to
+        # a power cut means a start from the wall clock (a one-minute window for new streams)
+        _write_private(path, json.dumps({"timestamp": self.state.timestamp, "streams": streams}), sync=False)
         self._saved_good = self.state.goodsig_count
         self._last_save = time.time() if wall is None else wall
 

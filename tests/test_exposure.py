@@ -1,7 +1,7 @@
-"""Network exposure by default: what `quatstack up` starts (missions/launcher.py: the simulator with
-a ground-targets link, the peer router, a companion with its armband and peer sockets) opens sockets on loopback
-only, read from the kernel's tables (/proc/net/{tcp,udp,tcp6,udp6} matched to each child's socket
-inodes in /proc/PID/fd).  With `--key` (Launch key_file) every companion signs: a ground station
+"""Network exposure by default: what `quatstack up hopf_static` starts (missions/launcher.py: the
+simulator with a ground-targets link, a companion with its two ground-station links, its armband
+socket and its firmware link) opens sockets on loopback only, read from the kernel's tables
+(/proc/net/{tcp,udp,tcp6,udp6} matched to each child's socket inodes in /proc/PID/fd).  With `--key` (Launch key_file) every companion signs: a ground station
 with the key reads and writes a parameter over the real socket, one without the key cannot write."""
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ def launched(tmp_path_factory):
     key_file = root / "fleet.key"
     create_key_file(key_file)
     launch = Launch("hopf_static", gcs_port=None, api_base=None, sim_base=0, state_root=root / "state",
-                    armband_base=None, peers=True, peer_port=None, targets_port=None, key_file=key_file)
+                    armband_base=None, targets_port=None, key_file=key_file)
     launch.start()
     try:
         end = time.monotonic() + 60.0  # the companions are up once their firmware link (TCP) is connected
@@ -95,8 +95,8 @@ def test_nothing_listens_beyond_loopback(launched):
         for s in sockets:
             assert is_loopback(s["local"][0]), f"{name} has a {s['kind']} socket on {s['local']}"
     companion = seen["the companion of vehicle 1"]
-    # two ground-station links, the armband input and the peer link (UDP), the firmware link (TCP)
-    assert sum(s["kind"] == "udp" for s in companion) >= 4
+    # two ground-station links and the armband input (UDP), the firmware link (TCP)
+    assert sum(s["kind"] == "udp" for s in companion) >= 3
     simulator = seen["the simulator"]
     assert any(s["kind"] == "tcp" and s["listening"] and s["remote"][1] == 0 for s in simulator)  # 4560 + i
     assert any(s["kind"] == "udp" for s in simulator)  # the ground targets' link

@@ -95,7 +95,7 @@ def attack(frames: int, every: int, rate: float) -> dict:
                 real.conn.write(buf)
             real.pump(0.2)
             h.call(lambda: h.vehicle.disarm(True))
-            forger = packer(255, station.srcComponent, OTHER, station.signing.link_id, 2 ** 48 - 1000)
+            forger = packer(255, station.srcComponent, OTHER, station.signing.link_id, 2 ** 48 - 10 ** 7)
             sent = {form: 0 for form in FORMS}
             writes = answered = 0
             started = time.perf_counter()

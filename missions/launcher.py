@@ -135,7 +135,8 @@ class Launch:
         self.state_root = Path(state_root) if state_root else Path.home() / ".local" / "state" / "quatstack"
         self.truth_dir = Path(truth_dir) if truth_dir else None
         self.extra_links = list(extra_links)
-        self.key_file = key_file  # every companion signs its links with this key file (--key)
+        # every companion signs its links with this key file (--key); absolute, as the children run elsewhere
+        self.key_file = Path(key_file).resolve() if key_file is not None else None
         self.quiet = quiet
         self.duration = duration  # simulated seconds after which the simulator stops (None: never)
         self.procs: list[subprocess.Popen] = []

@@ -64,6 +64,8 @@ def read_key_file(path: str | Path) -> bytes:
     path = Path(path)
     try:
         mode = path.stat().st_mode
+        if not stat.S_ISREG(mode):
+            raise KeyFileError(f"key file {path} is not a file")
         if mode & (stat.S_IRWXG | stat.S_IRWXO):
             raise KeyFileError(f"key file {path} may be read by others (mode {stat.S_IMODE(mode):04o}): "
                                f"chmod 600 {path}")
@@ -107,7 +109,12 @@ def create_key_file(path: str | Path) -> bytes:
     path = Path(path)
     if path.exists():
         raise KeyFileError(f"key file {path} exists already")
-    _write_private(path, secrets.token_urlsafe(32) + "\n")
+    if not path.parent.is_dir():
+        raise KeyFileError(f"key file {path}: no directory {path.parent}")
+    try:
+        _write_private(path, secrets.token_urlsafe(32) + "\n")
+    except OSError as exc:
+        raise KeyFileError(f"key file {path}: cannot create it ({exc.strerror or exc})") from None
     return read_key_file(path)
 
 

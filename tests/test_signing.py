@@ -248,6 +248,8 @@ def test_key_files(tmp_path):
     assert key_from_option(fresh, create=True) == (read_key_file(fresh), False)
     with pytest.raises(KeyFileError, match="does not exist"):
         key_from_option(tmp_path / "absent.key", create=False)
+    with pytest.raises(KeyFileError, match="no directory"):
+        key_from_option(tmp_path / "no" / "such.key", create=True)
 
 
 def test_gcs_key_option_errors_are_one_line(tmp_path, capsys):

@@ -151,7 +151,7 @@ class _CheckingParser(mavlink.MAVLink):
         if before is not None and stamp <= before:
             self.refusal = "replayed (old timestamp)"
         elif before is None and stamp + NEW_STREAM_SLACK < self.signing.timestamp:
-            self.refusal = "replayed (timestamp over a minute old)"
+            self.refusal = "timestamp over a minute old"
         else:
             self.refusal = "wrongly signed"
         if before is None:

@@ -8,7 +8,8 @@ COMMAND_INT, PARAM_SET, MISSION_COUNT, MISSION_CLEAR_ALL, SET_MODE, SET_POSITION
 SET_ATTITUDE_TARGET, MANUAL_CONTROL), from an attacker system, in four forms in turn: unsigned,
 signed with another key, a replay of a frame the real station signed, and signed with another key
 and a far-future timestamp on the real station's stream.  Meanwhile the real station (with the
-key) sets a parameter every `--every` attack frames and must get every one.  Counted: frames the
+key) sets a parameter every `--every` attack frames (re-sent every 0.5 s, up to 6 times: UDP drops
+what a starved receiver has no room for) and must get every one.  Counted: frames the
 vehicle took from the attacker (its tlog holds every frame it handled: 0 expected), refusals by
 reason, the real station's writes answered, the STATUSTEXT warnings (rate-limited), the vehicle's
 state afterwards (never armed, parameters as the real station left them).
@@ -40,6 +41,7 @@ from vehicle_harness import Harness, MiniGcs  # noqa: E402
 KEY, OTHER = key_of_passphrase("bench key"), key_of_passphrase("attacker's guess")
 ATTACKER = 66
 FORMS = ("unsigned", "other key", "replay", "forged future")
+WRITE_TRIES = 6  # PARAM_SETs of the real station per value, 0.5 s apart
 
 
 def attack_messages():
@@ -97,7 +99,7 @@ def attack(frames: int, every: int, rate: float) -> dict:
             h.call(lambda: h.vehicle.disarm(True))
             forger = packer(255, station.srcComponent, OTHER, station.signing.link_id, 2 ** 48 - 10 ** 7)
             sent = {form: 0 for form in FORMS}
-            writes = answered = 0
+            writes = answered = most_tries = 0
             started = time.perf_counter()
             for i in range(frames):
                 form = FORMS[i % len(FORMS)]
@@ -115,10 +117,13 @@ def attack(frames: int, every: int, rate: float) -> dict:
                 if i % every == every - 1:
                     writes += 1
                     value = float(writes % 50) / 10.0 + 1.0
-                    station.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", value, m.MAV_PARAM_TYPE_REAL32)
-                    if real._wait(("PARAM_VALUE",), 3.0, lambda x, v=value: x.param_id == "MIS_TAKEOFF_ALT"
-                                  and abs(x.param_value - v) < 1e-5) is not None:
-                        answered += 1
+                    for tries in range(1, WRITE_TRIES + 1):  # re-sent as a ground station does: UDP may drop it
+                        station.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", value, m.MAV_PARAM_TYPE_REAL32)
+                        if real._wait(("PARAM_VALUE",), 0.5, lambda x, v=value: x.param_id == "MIS_TAKEOFF_ALT"
+                                      and abs(x.param_value - v) < 1e-5) is not None:
+                            answered += 1
+                            most_tries = max(most_tries, tries)
+                            break
                 lag = started + (i + 1) / rate - time.perf_counter()
                 if lag > 0:  # paced: a UDP socket drops what a busy receiver has no room for
                     real.pump(lag)
@@ -134,7 +139,8 @@ def attack(frames: int, every: int, rate: float) -> dict:
             h.stop()
         taken = frames_in_tlog(tlog, ATTACKER)
     armed, alt, mission, refused = state
-    return {"sent": sent, "took": took, "writes": writes, "answered": answered, "armed": armed, "alt": alt,
+    return {"sent": sent, "took": took, "writes": writes, "answered": answered, "most_tries": most_tries,
+            "armed": armed, "alt": alt,
             "expected_alt": float(writes % 50) / 10.0 + 1.0 if writes else None, "mission": mission,
             "refused": refused, "warnings": warnings, "taken": taken}
 
@@ -183,8 +189,8 @@ def main(argv=None) -> int:
           f"load average {load:.1f} on {os.cpu_count()} CPUs")
     print("| attacker's form | sent | refused as | count |")
     print("|---|---|---|---|")
-    reasons = {"unsigned": "unsigned", "other key": "wrongly signed", "replay": "replayed (old timestamp)",
-               "forged future": "wrongly signed"}
+    reasons = {"unsigned": "unsigned", "other key": "wrongly signed (a minute on: timestamp over a minute old)",
+               "replay": "replayed (old timestamp)", "forged future": "wrongly signed"}
     for form in FORMS:
         print(f"| {form} | {r['sent'][form]} | {reasons[form]} | |")
     for why, count in sorted(r["refused"].items()):
@@ -194,11 +200,11 @@ def main(argv=None) -> int:
     ok = (r["taken"] == 0 and not r["armed"] and r["answered"] == r["writes"] and r["mission"] == 0
           and (r["expected_alt"] is None or abs(r["alt"] - r["expected_alt"]) < 1e-5))
     print()
-    print("| taken from the attacker | real station's writes answered | armed | MIS_TAKEOFF_ALT as set | "
-          "Signing STATUSTEXTs | verdict |")
-    print("|---|---|---|---|---|---|")
-    print(f"| {r['taken']} | {r['answered']} / {r['writes']} | {r['armed']} | {r['alt']:g} | {r['warnings']} | "
-          f"{'pass' if ok else 'FAIL'} |")
+    print("| taken from the attacker | real station's writes answered | most tries | armed | "
+          "MIS_TAKEOFF_ALT as set | Signing STATUSTEXTs | verdict |")
+    print("|---|---|---|---|---|---|---|")
+    print(f"| {r['taken']} | {r['answered']} / {r['writes']} | {r['most_tries']} | {r['armed']} | {r['alt']:g} | "
+          f"{r['warnings']} | {'pass' if ok else 'FAIL'} |")
     print()
     print("| ATTITUDE frame | pack µs | parse µs |")
     print("|---|---|---|")

@@ -329,3 +329,28 @@ def test_mavsdk_hears_a_signed_vehicle_but_cannot_command_it(tmp_path):
         assert not h.vehicle.armed and h.server.signing.refused["unsigned"] >= 1
     finally:
         h.stop()
+
+
+def test_a_signed_fleet_hears_itself_through_the_router_and_not_an_outsider(tmp_path):
+    """Two onboard processes with the same key and --peer to a real `quatstack peers` router hear
+    each other; a third without the key, on the same router, is heard by neither."""
+    from test_peer_link import Router
+    router = Router("--seed", "1")
+    peer = f"udpout:127.0.0.1:{router.port}"
+    one = Harness(tmp_path / "one", sysid=1, speed=1.0, peer=peer, key=KEY).start()
+    two = Harness(tmp_path / "two", sysid=2, start_position=(3.0, -2.0, 0.0), speed=1.0, peer=peer, key=KEY).start()
+    outsider = Harness(tmp_path / "three", sysid=3, start_position=(-3.0, 2.0, 0.0), speed=1.0, peer=peer).start()
+    try:
+        end = time.monotonic() + 20.0
+        while not (one.call(lambda: one.vehicle.contacts.get(2)) and two.call(lambda: two.vehicle.contacts.get(1))):
+            assert time.monotonic() < end, "the signed drones did not hear each other"
+            time.sleep(0.05)
+        assert outsider.call(lambda: outsider.vehicle.contacts.get(1)) is not None  # it hears (no key: unchecked)
+        time.sleep(0.5)  # five more reports of the outsider's
+        assert one.call(lambda: one.vehicle.contacts.get(3)) is None
+        assert two.call(lambda: two.vehicle.contacts.get(3)) is None
+        assert one.process.peer.bad > 0  # the outsider's unsigned frames, counted
+    finally:
+        for h in (one, two, outsider):
+            h.stop()
+        router.stop()

@@ -331,26 +331,28 @@ def test_mavsdk_hears_a_signed_vehicle_but_cannot_command_it(tmp_path):
         h.stop()
 
 
-def test_a_signed_fleet_hears_itself_through_the_router_and_not_an_outsider(tmp_path):
-    """Two onboard processes with the same key and --peer to a real `quatstack peers` router hear
-    each other; a third without the key, on the same router, is heard by neither."""
-    from test_peer_link import Router
-    router = Router("--seed", "1")
-    peer = f"udpout:127.0.0.1:{router.port}"
+def test_a_signed_fleet_hears_itself_through_the_router(tmp_path):
+    """Two onboard processes with the same key and --peer to the fleet's router (missions/peer_router.py,
+    what `quatstack peers` serves, on its own loop here) hear each other: the router passes signed
+    frames as they are (an unsigned outsider is refused: test_the_peer_link_signs_and_hears_only_signed_peers)."""
+    import asyncio
+    import threading
+    from missions.peer_router import open_router
+    loop = asyncio.new_event_loop()
+    threading.Thread(target=loop.run_forever, daemon=True).start()
+    router, (host, port) = asyncio.run_coroutine_threadsafe(open_router("127.0.0.1", 0, seed=1), loop).result(5.0)
+    peer = f"udpout:{host}:{port}"
     one = Harness(tmp_path / "one", sysid=1, speed=1.0, peer=peer, key=KEY).start()
     two = Harness(tmp_path / "two", sysid=2, start_position=(3.0, -2.0, 0.0), speed=1.0, peer=peer, key=KEY).start()
-    outsider = Harness(tmp_path / "three", sysid=3, start_position=(-3.0, 2.0, 0.0), speed=1.0, peer=peer).start()
     try:
         end = time.monotonic() + 20.0
         while not (one.call(lambda: one.vehicle.contacts.get(2)) and two.call(lambda: two.vehicle.contacts.get(1))):
             assert time.monotonic() < end, "the signed drones did not hear each other"
             time.sleep(0.05)
-        assert outsider.call(lambda: outsider.vehicle.contacts.get(1)) is not None  # it hears (no key: unchecked)
-        time.sleep(0.5)  # five more reports of the outsider's
-        assert one.call(lambda: one.vehicle.contacts.get(3)) is None
-        assert two.call(lambda: two.vehicle.contacts.get(3)) is None
-        assert one.process.peer.bad > 0  # the outsider's unsigned frames, counted
+        assert router.forwarded > 0 and one.process.peer.bad == 0 and two.process.peer.bad == 0
+        assert one.server.signing.state.goodsig_count > 0
     finally:
-        for h in (one, two, outsider):
+        for h in (one, two):
             h.stop()
-        router.stop()
+        loop.call_soon_threadsafe(router.transport.close)
+        loop.call_soon_threadsafe(loop.stop)

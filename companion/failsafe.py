@@ -4,6 +4,7 @@
     failsafes.check_links(now)         # link clock: GCS heartbeat, firmware link, input streams, idle arming
     failsafes.check_position(t)        # flight clock, each position-loop tick: blind descent and back
     failsafes.check_battery()          # each position-loop tick, armed: low / critical / emergency charge
+    failsafes.check_faults(t, accel, gyro, q_mocap, q, q_d)   # each tick: the fault detectors' news
     failsafes.act(action, reason)      # "HOLD" | "LAND" | "RTL" | None, as the active mode allows
 
 Link-clock timeouts run on the clock ground stations live on (`now`), so a lockstep simulation
@@ -14,11 +15,16 @@ lands instead. The battery failsafe follows PX4's COM_LOW_BAT_ACT with its thres
 BAT_LOW_THR / BAT_CRIT_THR / BAT_EMERGEN_THR (fractions of the charge the firmware reports): a
 warning at the low level, the action at the critical level, a landing at the emergency level
 (action 3); each level once, in the air (on the ground VEH_BAT_ARM_PCT refuses arming), as the
-charge only falls. Pure: clocks are given.
+charge only falls. The fault detectors (companion/fault_detector.py) act once per flight: an IMU
+fault by FD_IMU_ACT (default land, as ArduPilot's EKF failsafe), a thrust loss by FD_TLOSS_ACT
+(default land), an attitude failure (a failed motor) by FD_ACT (default disarm: PX4's flight termination, ArduPilot's crash check); modes with
+their own attitude law (THROW's tumble recovery) are not checked for attitude failure. Pure:
+clocks are given.
 """
 
 from __future__ import annotations
 
+from companion.fault_detector import FaultDetector
 from companion.params import Param
 from companion.reports import Severity
 
@@ -51,6 +57,7 @@ PARAMS = [
 
 
 BATTERY_LEVELS = ("", "Low", "Critical", "Emergency")  # by level 0..3
+_DETECTOR_ACTIONS = {"imu": "FD_IMU_ACT", "thrust": "FD_TLOSS_ACT"}  # the detectors' kinds acted on as a mode
 _BATTERY_THRESHOLDS = ((3, "BAT_EMERGEN_THR"), (2, "BAT_CRIT_THR"), (1, "BAT_LOW_THR"))
 _BATTERY_ACTIONS = {0: (None, None), 1: ("LAND", "LAND"), 2: ("LAND", "LAND"), 3: ("RTL", "LAND")}
 
@@ -101,6 +108,7 @@ class Failsafes:
         self.fc_lost = False
         self.armed_at: float | None = None  # link clock of the last arming
         self.battery_level = 0  # the highest battery level acted on (BATTERY_LEVELS)
+        self.detector = FaultDetector()
 
     # -- links
 
@@ -175,6 +183,26 @@ class Failsafes:
             ctx.text(Severity.CRITICAL, f"{reason}: land now (warning only)")
             return
         self.act(action, reason)
+
+    # -- the fault detectors
+
+    def check_faults(self, t: float, accel, gyro, q_mocap, q, q_d, thrust=None, vz=None) -> None:
+        """The fault detectors' news of this tick (thrust: the fraction of full thrust asked for; vz:
+        the estimated vertical speed, up positive)."""
+        ctx, manager = self.ctx, self.manager
+        active = manager.active
+        found = self.detector.update(t, ctx.params, manager.armed and ctx.in_air, accel, gyro, q_mocap, q, q_d,
+                                     active.OVERRIDES_ATTITUDE, thrust, vz)
+        if found is None:
+            return
+        kind, reason = found
+        if kind in _DETECTOR_ACTIONS:
+            self.act(ACTIONS[int(ctx.params[_DETECTOR_ACTIONS[kind]])], reason)
+        elif int(ctx.params["FD_ACT"]) == 1:
+            ctx.text(Severity.CRITICAL, f"{reason}: motors off")
+            manager.disarm_now("Disarmed: attitude failure")
+        else:
+            ctx.text(Severity.CRITICAL, f"{reason} (FD_ACT 0: warning only)")
 
     # -- acting
 

@@ -92,6 +92,11 @@ class OnboardTick:
                 baro = frame.baro_alt - self._origin_seen[2]
         commands, _, _ = onboard.step(t, self._reference, accel, gyro, mocap, None,
                                       gps=gps, baro=baro, mag=frame.mag, law=self._law)
+        out, state = onboard.last_output, onboard.last_state  # the fault detectors (companion/fault_detector.py)
+        vehicle.manager.failsafes.check_faults(
+            t, accel, gyro, pose.q if pose is not None else None, state.q if state is not None else None,
+            out.q_d if out is not None else None, out.thrust / self.full_thrust if out is not None else None,
+            state.v[2] if state is not None else None)
         self.ticks += 1
         if vehicle.motor_test is not None:  # DO_MOTOR_TEST on the ground (vehicle.motors_live goes with it)
             commands = self._motor_test(t, commands)

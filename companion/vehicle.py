@@ -30,8 +30,8 @@ from __future__ import annotations
 
 import math
 
-from companion import (armband, contacts, failsafe, health, landing_detector, level_calibration, local_frame,
-                       mission_items, target_estimate)
+from companion import (armband, contacts, failsafe, fault_detector, health, landing_detector, level_calibration,
+                       local_frame, mission_items, target_estimate)
 from companion.control.base import Reference, VehicleModel, VehicleState
 from companion.health import sensors_ok
 from companion.loops import PLANNER_LOOP_PARAM, POSITION_LOOP_PARAM
@@ -48,7 +48,8 @@ from companion.reports import ACCEPTED, CommandResult, Event, Severity
 # MAV_STATE values of HEARTBEAT system_status
 MAV_STATE_BOOT, MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY = 1, 3, 4, 5, 6
 
-_SHARED_PARAMS = (context.PARAMS + health.PARAMS + landing_detector.PARAMS + failsafe.PARAMS + mission_items.PARAMS
+_SHARED_PARAMS = (context.PARAMS + health.PARAMS + landing_detector.PARAMS + failsafe.PARAMS + fault_detector.PARAMS
+                  + mission_items.PARAMS
                   + local_frame.PARAMS + contacts.PARAMS + target_estimate.PARAMS + level_calibration.PARAMS + armband.ARMBAND_PARAMS
                   + [POSITION_LOOP_PARAM, PLANNER_LOOP_PARAM])
 

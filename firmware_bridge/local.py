@@ -109,21 +109,21 @@ class LocalBridge(Bridge):
         body = vehicle.body
         state = body.state
         imu = vehicle.imu.sample(t, state, body.specific_force())
+        sample = vehicle.mocap.maybe_sample(t, state) if vehicle.mocap is not None else None
+        fix = vehicle.gps.maybe_sample(t, state) if vehicle.gps is not None else None
+        imu, sample, fix = world.faults.sense(self.index, t, imu, sample, fix)  # injected faults (sitl/faults.py)
         frame = SensorFrame(t, imu.accel, imu.gyro, mag=imu.mag,
                             truth=Pose(state.p, state.v, state.q, state.w))
-        if vehicle.mocap is not None:
-            sample = vehicle.mocap.maybe_sample(t, state)
-            if sample is not None and self.deliver_mocap:
-                frame.mocap = Pose(sample.p, sample.v, sample.q)
-        if vehicle.gps is not None:
-            fix = vehicle.gps.maybe_sample(t, state)
-            if fix is not None:
-                frame.gps = GpsFix(fix.lat, fix.lon, fix.alt, fix.v, fix.eph, fix.epv)
+        if sample is not None and self.deliver_mocap:
+            frame.mocap = Pose(sample.p, sample.v, sample.q)
+        if fix is not None:
+            frame.gps = GpsFix(fix.lat, fix.lon, fix.alt, fix.v, fix.eph, fix.epv)
         if vehicle.baro is not None:
             sample = vehicle.baro.maybe_sample(t, state)
             if sample is not None:
                 frame.baro_alt, frame.pressure, frame.temperature = sample.altitude, sample.pressure, sample.temperature
         if vehicle.battery is not None:
+            world.faults.drain(self.index, t, vehicle.battery)
             b = vehicle.battery.maybe_sample(t, vehicle.airframe.k_torque, body.motor_speeds)
             if b is not None:
                 self.battery = BatteryReport(b.voltage, b.remaining * 100.0, b.current, b.consumed, b.cells)

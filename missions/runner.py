@@ -23,6 +23,11 @@ fleet of ORBIT_PAIR vehicles the orbit metrics of missions/track_metrics.py unde
 the first ground target's true track, the steady state from `[metrics] start`, each shove and
 each stretch the target drives a disturbance).
 
+A scenario with `[[faults]]` (sitl/faults.py) has them injected where the sensors are read and the
+motors driven; it also has a ground station: a HEARTBEAT at GCS_BEAT_HZ on the flight clock (the
+runner's link clock) that a `gcs_link` fault stops, and the link-clock failsafes checked every tick;
+while a `firmware_link` fault lasts, the vehicle gets no frame and its motors hold their commands.
+
 A vehicle thrown by a simulated hand also gets the toss metrics of missions/toss_metrics.py
 (docs/TOSS.md).
 
@@ -77,6 +82,7 @@ from sitl.world import finite_state
 
 
 ALIGN_TIME = 1.0  # s of still sensor samples "ins" gets before t = 0 (power-on alignment)
+GCS_BEAT_HZ = 1.0  # the heartbeat of the ground station a scenario with [[faults]] has (gcs_link cuts it)
 
 
 def vehicle_model(airframe: Airframe) -> VehicleModel:
@@ -139,6 +145,7 @@ class Pilot:
     commands_next: int = 0
     command_results: list = field(default_factory=list)  # (t, command, CommandResult or None)
     target_rows: list = field(default_factory=list)  # the target filter against the truth, per tick (TARGET_COLUMNS)
+    gcs_next: float = 0.0  # the next heartbeat of the ground station a world with faults has
 
 
 # the target filter's estimate against the simulator's truth (missions/track_metrics.py)
@@ -171,7 +178,7 @@ def make_pilot(scenario: Scenario, spec: VehicleSpec, bridge: LocalBridge) -> Pi
                                       **vehicle_values})
     # no motion capture in the scenario: mocap/kalman fly on ground truth; ins never does
     use_truth = spec.mocap is None and spec.estimator != "ins"
-    tick = OnboardTick(onboard, vehicle, use_truth=use_truth)
+    tick = OnboardTick(onboard, vehicle, use_truth=use_truth, bridge=bridge)  # the bridge: its battery reports
     band = spec.armband
     armband = tuple((band["start"] + s.t, s) for s in band["samples"]) if band else ()
     extra = {"sysid": bridge.index + 1, "commands": tuple(spec.commands or ())}
@@ -229,6 +236,8 @@ def run_scenario(scenario: Scenario, duration: float | None = None, progress=Non
                 _feed_armband(pilot, t)
             if pilot.commands_next < len(pilot.commands):
                 _send_commands(pilot, t)
+            if world.faults and _faulty_links(pilot, world.faults, i, t):
+                continue  # the firmware link is cut: no frame, the motors hold their commands
             _control_tick(pilot, clock, link.receive(t, i) if link is not None else ())
             if link is not None and link.due(t, i):
                 link.send(t, i, own_reports(pilot.vehicle, pilot.sysid))
@@ -388,6 +397,19 @@ def _send_commands(pilot: Pilot, t: float) -> None:
         result = vehicle.command(vehicle.mode_command(c["command"], p, c["frame"]))
         pilot.command_results.append((t, c["command"], result))
         pilot.commands_next += 1
+
+
+def _faulty_links(pilot: Pilot, faults, i: int, t: float) -> bool:
+    """A world with injected faults (sitl/faults.py): a ground station's heartbeat at GCS_BEAT_HZ
+    unless its link is cut, the link-clock failsafes on the flight clock; whether the firmware link
+    is cut now."""
+    vehicle = pilot.vehicle
+    if t + 1e-9 >= pilot.gcs_next:
+        pilot.gcs_next += 1.0 / GCS_BEAT_HZ
+        if not faults.link_cut(i, t, "gcs"):
+            vehicle.gcs_heartbeat(t)
+    vehicle.check_links(t)
+    return faults.link_cut(i, t, "firmware")
 
 
 def _control_tick(pilot: Pilot, clock, peer_reports=()) -> None:

@@ -598,10 +598,13 @@ class HilServer:
                 self._last_baro[i] = baro
             mocap = vehicle.mocap.maybe_sample(t, state) if vehicle.mocap is not None else None
             gps = vehicle.gps.maybe_sample(t, state) if vehicle.gps is not None else None
+            faults = world.faults  # injected (sitl/faults.py): the scenario's and the SIM_* parameters'
+            imu, mocap, gps = faults.sense(i, t, imu, mocap, gps)
+            faults.drain(i, t, vehicle.battery)
             battery = (vehicle.battery.maybe_sample(t, vehicle.airframe.k_torque, body.motor_speeds)
                        if vehicle.battery is not None else None)
             link = self._links[i]
-            if link is None or not link.active or link.closed:
+            if link is None or not link.active or link.closed or faults.link_cut(i, t, "firmware"):
                 continue
             parts = []
             packer = link.packer
@@ -983,6 +986,8 @@ class HilServer:
             link.last_cmd_time_us = time_usec
         i = link.index
         vehicle = self.world.vehicles[i]
+        if self.world.faults.link_cut(i, self.world.t, "firmware"):
+            return  # the link is cut (an injected fault): the motors hold the last commands
         armed = bool(mode & MAV_MODE_FLAG_SAFETY_ARMED)
         commands = [0.0] * len(vehicle.commands)
         if armed:

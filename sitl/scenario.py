@@ -29,6 +29,7 @@ from pathlib import Path
 from sitl.airframe import Airframe, load_airframe
 from sitl.body import RigidState
 from sitl.disturbances import Gust, Impulse, Shove, Wind
+from sitl.faults import KINDS as FAULT_KINDS, Fault, Faults
 from sitl.hand import PROFILES, make_hand
 from sitl.targets import GroundTarget
 from sitl.vec import from_euler
@@ -159,6 +160,25 @@ SCENARIO_SCHEMA = {
                        doc="displacement in world (x, y, z), or path: (along, left, up) of the vehicle's "
                            "horizontal velocity when the shove starts"),
     }), doc="position shoves ('pulled by hand')"),
+    "faults": ListOf(Table({
+        "kind": Field(str, choices=tuple(FAULT_KINDS), doc="what breaks (docs/scenarios.md, Faults)"),
+        "at": Field(float, default=0.0, unit="s", min=0.0, doc="when it breaks (simulated time)"),
+        "duration": Field(float, default=None, unit="s", min=1e-3, doc="how long it lasts (absent: to the end)"),
+        "vehicle": Field(int, default=None, min=0, doc="vehicle index (absent: every vehicle)"),
+        "motor": Field(int, default=None, min=1, max=16, doc="motor_off, motor_stuck: the rotor, 1-based, "
+                       "airframe order (default 1)"),
+        "multiplier": Field(float, default=None, min=0.0, max=1.0, doc="motor_off: what the rotor gives of "
+                            "its command (default 0)"),
+        "value": Field(float, default=None, max=1.0, doc="motor_stuck: the command it holds, 0..1 (default, "
+                       "or < 0: its command at the onset)"),
+        "gyro_noise": Field(float, default=None, unit="rad/s", min=0.0, doc="imu_noise: gyro sigma (default 0.5)"),
+        "accel_noise": Field(float, default=None, unit="m/s^2", min=0.0, doc="imu_noise: accelerometer sigma "
+                             "(default 0)"),
+        "gyro_bias": Field(("vec", 3), default=None, unit="rad/s", doc="imu_bias: gyro offset, body"),
+        "accel_bias": Field(("vec", 3), default=None, unit="m/s^2", doc="imu_bias: accelerometer offset, body"),
+        "charge": Field(float, default=None, unit="%", min=0.0, max=100.0, doc="battery_sag: the charge "
+                        "the pack falls to (default 6)"),
+    }), doc="injected faults (sitl/faults.py): sensors, motors, battery, links"),
     "targets": ListOf(Table({
         "name": Field(str, default="ugv", doc="label"),
         "position": Field(("vec", 2), default=(0.0, 0.0), unit="m", doc="start x, y"),
@@ -224,6 +244,7 @@ class WorldSpec:
     shoves: list
     targets: list
     source: str = ""
+    faults: list = ()  # sitl.faults.Fault, the scenario's [[faults]]
 
 
 def builtin_scenarios() -> list[str]:
@@ -263,9 +284,29 @@ def world_from_config(cfg: dict, source: str) -> WorldSpec:
                 raise ConfigError(f"{source}: {kind}[{j}].vehicle: {item['vehicle']} but there "
                                   f"{'is' if len(vehicles) == 1 else 'are'} only {len(vehicles)} vehicle(s)")
     return WorldSpec(
+        faults=_faults(cfg["faults"], len(vehicles), source),
         name=cfg["name"] or Path(source).stem, description=cfg["description"], duration=cfg["duration"],
         seed=cfg["seed"], origin=cfg["origin"], dt=cfg["physics"]["dt"], wind=cfg["wind"], vehicles=vehicles,
         impulses=cfg["impulses"], shoves=cfg["shoves"], targets=cfg["targets"], source=source)
+
+
+_FAULT_KEYS = ("kind", "at", "duration", "vehicle")
+
+
+def _faults(items: list, count: int, source: str) -> list[Fault]:
+    """The [[faults]] as sitl.faults.Fault; ConfigError for an argument its kind does not take."""
+    faults = []
+    for j, item in enumerate(items):
+        key = f"{source}: faults[{j}]"
+        if item["vehicle"] is not None and item["vehicle"] >= count:
+            raise ConfigError(f"{key}.vehicle: {item['vehicle']} but there {'is' if count == 1 else 'are'} "
+                              f"only {count} vehicle(s)")
+        args = {name: value for name, value in item.items() if name not in _FAULT_KEYS and value is not None}
+        try:
+            faults.append(Fault(item["kind"], item["at"], item["duration"], item["vehicle"], args))
+        except ValueError as exc:
+            raise ConfigError(f"{key}: {exc}") from None
+    return faults
 
 
 def _check_hand(v: dict, airframe: Airframe, source: str, key: str) -> None:
@@ -318,6 +359,7 @@ def build_world(spec: WorldSpec) -> World:
             hand=make_hand(v.hand, v.position, v.attitude_deg, resting_height(v.airframe)) if v.hand else None)
         if v.motors_spinning:
             vehicle.body.spin_up(v.airframe.hover_command)
+    world.faults = Faults(spec.faults, seed=spec.seed)
     world.impulses = [Impulse(**i) for i in spec.impulses]
     world.shoves = [Shove(**s) for s in spec.shoves]
     for j, t in enumerate(spec.targets):

@@ -11,6 +11,10 @@ bridges call `set_armed`).  Vehicles without a hand step exactly as before.
 `World(sleep=True)` (the default) lets built-in bodies that rest on the ground with their motors
 off fall asleep (sitl/quadrotor.py: no integration until a command, a force, wind or a shove
 wakes them); `sleep=False` integrates every body at every step.  JSBSim bodies never sleep.
+
+`world.faults` (sitl/faults.py) holds the injected faults: a failed motor changes the commands the
+body is stepped with here; the sensor faults and link cuts are applied where the sensors are read
+(the HIL server, the local bridge, the runner).
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from sitl.battery import Battery
 from sitl.body import RigidState
 from sitl.deck import DeckContact
 from sitl.disturbances import Impulse, Shove, Wind
+from sitl.faults import Faults
 from sitl.hand import Hand, HeldBody
 from sitl.quadrotor import Quadrotor
 from sitl.sensors import Barometer, Gps, Imu, Mocap
@@ -88,6 +93,7 @@ class World:
         self.impulses: list[Impulse] = []
         self.shoves: list[Shove] = []
         self.decks: list[GroundTarget] = []  # the targets with a landing deck
+        self.faults = Faults(seed=seed)  # injected faults (sitl/faults.py): the scenario's and the SIM_* ones
 
     def sensor_seed(self, vehicle_index: int, sensor: int) -> int:
         """Independent, reproducible stream per (vehicle, sensor)."""
@@ -188,7 +194,8 @@ class World:
         body = vehicle.body
         if decks is not None:
             force, torque = self._on_decks(vehicle, force, torque, decks)
-        body.step(dt, vehicle.commands, wind, force, torque)
+        commands = self.faults.motors(i, t, vehicle.commands) if self.faults else vehicle.commands
+        body.step(dt, commands, wind, force, torque)
         for shove in self.shoves:
             if shove.vehicle == i:
                 delta = shove.increment(t, dt, body.state.v)

@@ -17,8 +17,8 @@ warning at the low level, the action at the critical level, a landing at the eme
 (action 3); each level once, in the air (on the ground VEH_BAT_ARM_PCT refuses arming), as the
 charge only falls. The fault detectors (companion/fault_detector.py) act once per flight: an IMU
 fault by FD_IMU_ACT (default land, as ArduPilot's EKF failsafe), a thrust loss by FD_TLOSS_ACT
-(default land), an attitude failure (a failed motor) by FD_ACT (default disarm: PX4's flight termination, ArduPilot's crash check); modes with
-their own attitude law (THROW's tumble recovery) are not checked for attitude failure. Pure:
+(default land), an attitude failure (a failed motor) by FD_ACT (default disarm: PX4's flight termination, ArduPilot's crash check); modes that
+tumble on purpose (FAULT_CHECKS false: THROW, TRAJECTORY) are not watched. Pure:
 clocks are given.
 """
 
@@ -191,8 +191,8 @@ class Failsafes:
         the estimated vertical speed, up positive)."""
         ctx, manager = self.ctx, self.manager
         active = manager.active
-        found = self.detector.update(t, ctx.params, manager.armed and ctx.in_air, accel, gyro, q_mocap, q, q_d,
-                                     active.OVERRIDES_ATTITUDE, thrust, vz)
+        watched = manager.armed and ctx.in_air and active.FAULT_CHECKS
+        found = self.detector.update(t, ctx.params, watched, accel, gyro, q_mocap, q, q_d, thrust, vz)
         if found is None:
             return
         kind, reason = found

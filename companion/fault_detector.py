@@ -2,25 +2,25 @@
 disagrees with the motion capture, and a vehicle that does not follow its attitude set-point.
 
     detector = FaultDetector()
-    found = detector.update(t, params, flying, accel, gyro, q_mocap, q, q_d, exempt, thrust, vz)
+    found = detector.update(t, params, watched, accel, gyro, q_mocap, q, q_d, thrust, vz)
     # found: None, or (kind, text) once per kind and flight: "imu" (stuck, noisy, inconsistent),
     # "attitude" (attitude failure) or "thrust" (thrust loss)
 
 - IMU stuck: accelerometer and gyro repeat their values bit for bit for FD_IMU_STALE_T (PX4's sensor
-  validator calls a sensor stale after 100 equal samples). A real IMU always has noise; a noise-free
-  simulator at rest does not, hence only in flight.
+  validator calls a sensor stale after 100 equal samples) while the attitude estimate turned by more
+  than FD_IMU_STALE_A: a noise-free simulator hovering in still air repeats its samples too.
 - IMU noisy: the RMS change of the gyro between consecutive samples, averaged over FD_IMU_WIN, above
   FD_GYR_NOISE (a rigid body's rate does not jump by tenths of rad/s in 4 ms).
 - IMU inconsistent: over each FD_IMU_WIN the gyro's integrated rotation and the motion capture's
   differ by more than FD_GYR_ERR times the window (needs an attitude that does not come from the
   gyro: motion capture, or the simulator's truth); a gyro bias shows here.
-- Attitude failure: the estimated attitude more than FD_FAIL_ANG from the set-point for FD_FAIL_TTRI
-  (PX4's failure detector FD_FAIL_R / FD_FAIL_P and FD_FAIL_R_TTRI, on the attitude error as
-  ArduPilot's crash check has it, so that a flip that follows its set-point is not a failure).
-  `exempt`: the active mode tumbles on purpose (THROW's recovery).
+- Attitude failure: the estimated tilt more than FD_FAIL_ANG from the set-point's for FD_FAIL_TTRI
+  without shrinking (PX4's failure detector FD_FAIL_R / FD_FAIL_P and FD_FAIL_R_TTRI, on the error
+  to the set-point as ArduPilot's crash check has it, so that a flip that follows its set-point and
+  a recovery from a tumble are not failures).
 - Thrust loss: the thrust asked for at or above FD_TLOSS_THR of full thrust while the vehicle sinks
-  faster than FD_TLOSS_VZ, for FD_TLOSS_T (ArduCopter's thrust-loss check: a motor or propeller
-  gone, the others at their limit). A quad that loses a rotor cannot hold its height nor, often,
+  faster than FD_TLOSS_VZ and does not slow down, for FD_TLOSS_T (ArduCopter's thrust-loss check:
+  a motor or propeller gone, the others at their limit). A quad that loses a rotor cannot hold its height nor, often,
   its attitude: which of the two shows first depends on the airframe.
 
 Pure: times and samples are given; nothing is read from a clock.
@@ -35,6 +35,8 @@ from companion.quat import conj, mul, normalize
 
 PARAMS = [
     Param("FD_IMU_STALE_T", 0.2, "s", "IMU stuck: accelerometer and gyro unchanged this long in flight", min=0.01),
+    Param("FD_IMU_STALE_A", 1.0, "deg", "IMU stuck: ... while the attitude estimate (motion capture) turned by more "
+          "than this", min=0.0, max=90.0),
     Param("FD_GYR_NOISE", 0.3, "rad/s", "IMU noisy: RMS change between consecutive gyro samples above this "
           "(averaged over FD_IMU_WIN); 0 never", min=0.0),
     Param("FD_GYR_ERR", 0.3, "rad/s", "IMU inconsistent: the gyro's rotation differs from the motion capture's by "
@@ -56,6 +58,24 @@ PARAMS = [
 ]
 
 
+_SLOWING = 0.2  # m/s: sinking this much slower than when it began is braking, not a thrust loss
+
+
+def _body_z(q) -> tuple:
+    """Body z in the inertial frame (q body -> inertial, scalar first, unit)."""
+    w, x, y, z = q
+    return (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+
+
+def _dot(a, b) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _angle(q, r) -> float:
+    """Angle of the rotation between two unit attitudes."""
+    return 2.0 * math.acos(min(1.0, abs(q[0] * r[0] + q[1] * r[1] + q[2] * r[2] + q[3] * r[3])))
+
+
 class FaultDetector:
     def __init__(self):
         self.reset()
@@ -65,6 +85,8 @@ class FaultDetector:
         self.reported: set[str] = set()  # kinds found this flight
         self._last_imu = None
         self._same_since: float | None = None
+        self._q_same = None  # the attitude estimate when the IMU last changed
+        self._sink_vz = 0.0  # the vertical speed when the sinking at full thrust began
         self._prev_gyro = None
         self._noise_sq = 0.0
         self._noise_n = 0
@@ -76,18 +98,19 @@ class FaultDetector:
         self._fail_since: float | None = None
         self._sink_since: float | None = None
 
-    def update(self, t: float, params, flying: bool, accel, gyro, q_mocap, q, q_d, exempt: bool = False,
+    def update(self, t: float, params, watched: bool, accel, gyro, q_mocap, q, q_d,
                thrust: float | None = None, vz: float | None = None):
-        """One IMU sample (and the attitudes of this tick); the newly found fault, once, or None."""
-        if not flying:
+        """One IMU sample (and the attitudes of this tick); the newly found fault, once, or None.
+        `watched`: flying in a mode the checks apply to (otherwise everything is forgotten)."""
+        if not watched:
             if self.reported or self._window_t0 is not None:
                 self.reset()
             return None
         found = None
         if accel is not None and gyro is not None:
-            found = self._imu(t, params, accel, gyro, q_mocap)
+            found = self._imu(t, params, accel, gyro, q_mocap, q)
         if found is None and q is not None and q_d is not None:
-            found = self._attitude(t, params, q, q_d, exempt)
+            found = self._attitude(t, params, q, q_d)
         if found is None and thrust is not None and vz is not None:
             found = self._thrust(t, params, thrust, vz)
         if found is not None:
@@ -96,13 +119,14 @@ class FaultDetector:
 
     # -- the IMU
 
-    def _imu(self, t: float, params, accel, gyro, q_mocap):
+    def _imu(self, t: float, params, accel, gyro, q_mocap, q):
         if "imu" in self.reported:
             return None
         sample = (accel, gyro)
         if sample != self._last_imu:
-            self._last_imu, self._same_since = sample, t
-        elif t - self._same_since >= params["FD_IMU_STALE_T"] - 1e-9:
+            self._last_imu, self._same_since, self._q_same = sample, t, q
+        elif t - self._same_since >= params["FD_IMU_STALE_T"] - 1e-9 and q is not None \
+                and self._q_same is not None and _angle(q, self._q_same) > math.radians(params["FD_IMU_STALE_A"]):
             return "imu", "IMU stuck"
         window = params["FD_IMU_WIN"]
         prev = self._prev_gyro
@@ -149,16 +173,14 @@ class FaultDetector:
 
     # -- the attitude
 
-    def _attitude(self, t: float, params, q, q_d, exempt: bool):
+    def _attitude(self, t: float, params, q, q_d):
+        """The tilt error (body z against the set-point's; yaw left out, as PX4's roll and pitch
+        checks) above FD_FAIL_ANG for FD_FAIL_TTRI."""
         limit = math.radians(params["FD_FAIL_ANG"])
-        if "attitude" in self.reported or limit <= 0.0 or exempt:
+        if "attitude" in self.reported or limit <= 0.0:
             self._fail_since = None
             return None
-        w = abs(q[0] * q_d[0] + q[1] * q_d[1] + q[2] * q_d[2] + q[3] * q_d[3])  # both unit quaternions
-        if w >= math.cos(0.5 * limit):
-            self._fail_since = None
-            return None
-        error = 2.0 * math.acos(min(1.0, w))
+        error = math.acos(max(-1.0, min(1.0, _dot(_body_z(q), _body_z(q_d)))))
         if error <= limit:
             self._fail_since = None
             return None
@@ -171,12 +193,14 @@ class FaultDetector:
     # -- the thrust
 
     def _thrust(self, t: float, params, thrust: float, vz: float):
+        """Full thrust asked for while sinking, and not slowing down (a vehicle braking a fall at full
+        thrust slows; one that lost a rotor does not)."""
         limit = params["FD_TLOSS_THR"]
         if "thrust" in self.reported or limit <= 0.0 or thrust < limit or vz >= -params["FD_TLOSS_VZ"]:
             self._sink_since = None
             return None
-        if self._sink_since is None:
-            self._sink_since = t
+        if self._sink_since is None or vz > self._sink_vz + _SLOWING:
+            self._sink_since, self._sink_vz = t, vz  # (again) from here: it was slowing down
         if t - self._sink_since >= params["FD_TLOSS_T"] - 1e-9:
             return "thrust", f"Thrust loss: sinking {-vz:.1f} m/s at full thrust"
         return None

@@ -60,7 +60,8 @@ CASES = [
               "DESCEND", ("landed",), sensors="gps", params=_GPS),
     FaultCase("GPS dropout permanent", {"kind": "gps_dropout"}, "Position source lost", 0.5 + 0.15, "DESCEND",
               ("landed",), sensors="gps", params=_GPS),
-    FaultCase("IMU stuck", {"kind": "imu_stuck"}, "IMU stuck", 0.2 + 0.05, "LAND", ("motors_off",)),
+    # stuck: FD_IMU_STALE_T once the attitude has turned FD_IMU_STALE_A (a still hover repeats its samples)
+    FaultCase("IMU stuck", {"kind": "imu_stuck"}, "IMU stuck", 2.0, "LAND", ("motors_off",)),
     FaultCase("IMU noisy (gyro 0.25 rad/s)", {"kind": "imu_noise", "gyro_noise": 0.25}, "IMU noisy", 2 * 0.5 + 0.05,
               "LAND", ("landed", "crashed")),  # measured: this much gyro noise saturates the mixer, in HOLD as in LAND
     FaultCase("IMU biased (gyro 0.6 rad/s)", {"kind": "imu_bias", "gyro_bias": [0.6, 0.0, 0.0]},
@@ -114,7 +115,7 @@ class _Settled(Exception):
     """The vehicle has rested disarmed on the ground for SETTLE s after the fault: the trial is over."""
 
 
-SETTLE = 1.0  # s
+SETTLE = 0.3  # s
 
 
 def run_trial(case: FaultCase, seed: int) -> TrialResult:

@@ -48,6 +48,11 @@ and holds the last commands.  Paced ticks (speed, realtime, free-running stacks)
 some tens of µs of their wall-clock time: a Linux timerfd wakes the event loop (asyncio's own
 timers are rounded up to whole ms).
 
+Injected faults (sitl/faults.py, `world.faults`): the sensors' faults are applied to what is sampled
+here, a cut firmware link gets no messages and its HIL_ACTUATOR_CONTROLS are ignored (the motors hold);
+on the targets link the simulator also answers the PARAM protocol for its SIM_* fault parameters as
+system 250 (sitl/sim_param_link.py), so a ground station can break things at run time.
+
 Ground targets as MAVLink systems for a ground station (`targets_link`, a pymavlink connection
 string, udpin:HOST:PORT or udpout:HOST:PORT): the targets' HEARTBEAT and GLOBAL_POSITION_INT go
 there too (udpin: to every address that has sent), and a MANUAL_CONTROL whose `target` is a
@@ -90,6 +95,7 @@ import numpy as np
 
 from sitl.quadrotor import physics_step
 from sitl.sensors import Barometer, local_to_geodetic
+from sitl.sim_param_link import CRC_EXTRA as SIM_PARAM_CRC, SimParamServer
 from sitl.targets import TARGET_SYSID, TargetBroadcast
 from sitl.world import World
 from vocabulary import mavlink_codec as codec
@@ -338,7 +344,9 @@ class _TargetsLink(asyncio.DatagramProtocol):
         self.transport = None
         self.packers = [Packer(server.target_sysid_base + j, MAV_COMP_ID_AUTOPILOT1)
                         for j in range(len(server.world.targets))]
-        self._crc = {codec.HEARTBEAT.id: codec.HEARTBEAT.crc_extra, MANUAL_CONTROL.id: MANUAL_CONTROL.crc_extra}
+        self._crc = {codec.HEARTBEAT.id: codec.HEARTBEAT.crc_extra, MANUAL_CONTROL.id: MANUAL_CONTROL.crc_extra,
+                     **SIM_PARAM_CRC}
+        self.params = SimParamServer(server.world)  # the SIM_* fault parameters (sitl/sim_param_link.py)
 
     def connection_made(self, transport) -> None:
         self.transport = transport
@@ -350,6 +358,10 @@ class _TargetsLink(asyncio.DatagramProtocol):
             if frame.msgid == MANUAL_CONTROL.id:
                 m = MANUAL_CONTROL.decode(frame.payload)
                 self.server.manual_control(m.target, m.x, m.y)
+            elif frame.msgid in SIM_PARAM_CRC:
+                replies = self.params.handle(frame)
+                if replies and self.transport is not None and not self.transport.is_closing():
+                    self.transport.sendto(b"".join(replies), addr)
 
     def error_received(self, exc) -> None:  # a ground station went away
         pass

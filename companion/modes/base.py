@@ -27,6 +27,8 @@ Traits (class attributes)
                     stream silent for longer than its timeout while the mode is active calls
                     `on_input_lost` once (link clock)
     OVERRIDES_ATTITUDE  `attitude()` replaces the stack's attitude law for the attitude loop
+    FAULT_CHECKS    the fault detectors (companion/fault_detector.py) watch the vehicle in this mode
+                    (off where it tumbles on purpose: THROW, TRAJECTORY's recovery studies)
     TELEMETRY       the names `telemetry()` reports (the runner logs them as tm_<name> columns)
 
 Methods (all optional but `run`); times are the flight clock t (s) unless said, frames the thesis's
@@ -106,6 +108,7 @@ class Mode:
     COMMANDS: ClassVar[tuple[int, ...]] = ()
     INPUTS: ClassVar[dict[str, str]] = {}
     OVERRIDES_ATTITUDE: ClassVar[bool] = False
+    FAULT_CHECKS: ClassVar[bool] = True
     TELEMETRY: ClassVar[tuple[str, ...]] = ()
 
     def __init_subclass__(cls, **kwargs):

@@ -93,6 +93,7 @@ class Throw(Mode):
     DETECTS_TOUCHDOWN = False
     FAILSAFE_MAY = frozenset()  # until recovered (the instance's, set per stage)
     OVERRIDES_ATTITUDE = True
+    FAULT_CHECKS = False  # it tumbles on purpose until recovered (then it hands over to a mode that checks)
     TELEMETRY = ("THR_STAGE", "THR_GMU", "THR_GA", "THR_GR")
     PARAMS = [*toss.PARAMS, *DETECTOR_PARAMS, *MODE_PARAMS, *_baseline_params()]
 

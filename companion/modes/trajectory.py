@@ -20,6 +20,7 @@ class Trajectory(Mode):
     PX4 = (OFFBOARD, 0)
     NEEDS_POSITION = False
     FAILSAFE_MAY = frozenset()
+    FAULT_CHECKS = False  # the thesis's tumbles and recoveries are what it flies
 
     trajectory = None
 

@@ -35,8 +35,8 @@ from companion.quat import conj, mul, normalize
 
 PARAMS = [
     Param("FD_IMU_STALE_T", 0.2, "s", "IMU stuck: accelerometer and gyro unchanged this long in flight", min=0.01),
-    Param("FD_IMU_STALE_A", 1.0, "deg", "IMU stuck: ... while the attitude estimate (motion capture) turned by more "
-          "than this", min=0.0, max=90.0),
+    Param("FD_IMU_STALE_A", 1.0, "deg", "IMU stuck: only once the attitude estimate has turned more than this while "
+          "the IMU stood still (a still hover repeats its samples)", min=0.0, max=90.0),
     Param("FD_GYR_NOISE", 0.3, "rad/s", "IMU noisy: RMS change between consecutive gyro samples above this "
           "(averaged over FD_IMU_WIN); 0 never", min=0.0),
     Param("FD_GYR_ERR", 0.3, "rad/s", "IMU inconsistent: the gyro's rotation differs from the motion capture's by "
@@ -44,7 +44,7 @@ PARAMS = [
     Param("FD_IMU_WIN", 0.5, "s", "window of the IMU noise and consistency checks", min=0.05, max=10.0),
     Param("FD_IMU_ACT", 2, "", "IMU fault in flight: 0 none (warn only), 1 hold, 2 land, 3 return to launch "
           "(default land, as ArduPilot's EKF failsafe FS_EKF_ACTION 1)", min=0, max=3, integer=True),
-    Param("FD_FAIL_ANG", 60.0, "deg", "attitude failure: attitude error above this (PX4's FD_FAIL_R / _P); "
+    Param("FD_FAIL_ANG", 60.0, "deg", "attitude failure: tilt error to the set-point above this (PX4's FD_FAIL_R / _P); "
           "0 never", min=0.0, max=180.0),
     Param("FD_FAIL_TTRI", 0.3, "s", "attitude failure: the error lasts this long (PX4's FD_FAIL_R_TTRI)", min=0.02),
     Param("FD_TLOSS_THR", 0.9, "", "thrust loss: thrust asked for at or above this fraction of full thrust "

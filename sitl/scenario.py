@@ -166,18 +166,18 @@ SCENARIO_SCHEMA = {
         "duration": Field(float, default=None, unit="s", min=1e-3, doc="how long it lasts (absent: to the end)"),
         "vehicle": Field(int, default=None, min=0, doc="vehicle index (absent: every vehicle)"),
         "motor": Field(int, default=None, min=1, max=16, doc="motor_off, motor_stuck: the rotor, 1-based, "
-                       "airframe order (default 1)"),
+                       "airframe order (absent: 1)"),
         "multiplier": Field(float, default=None, min=0.0, max=1.0, doc="motor_off: what the rotor gives of "
-                            "its command (default 0)"),
-        "value": Field(float, default=None, max=1.0, doc="motor_stuck: the command it holds, 0..1 (default, "
+                            "its command (absent: 0)"),
+        "value": Field(float, default=None, max=1.0, doc="motor_stuck: the command it holds, 0..1 (absent, "
                        "or < 0: its command at the onset)"),
-        "gyro_noise": Field(float, default=None, unit="rad/s", min=0.0, doc="imu_noise: gyro sigma (default 0.5)"),
+        "gyro_noise": Field(float, default=None, unit="rad/s", min=0.0, doc="imu_noise: gyro sigma (absent: 0.5)"),
         "accel_noise": Field(float, default=None, unit="m/s^2", min=0.0, doc="imu_noise: accelerometer sigma "
-                             "(default 0)"),
+                             "(absent: 0)"),
         "gyro_bias": Field(("vec", 3), default=None, unit="rad/s", doc="imu_bias: gyro offset, body"),
         "accel_bias": Field(("vec", 3), default=None, unit="m/s^2", doc="imu_bias: accelerometer offset, body"),
         "charge": Field(float, default=None, unit="%", min=0.0, max=100.0, doc="battery_sag: the charge "
-                        "the pack falls to (default 6)"),
+                        "the pack falls to (absent: 6)"),
     }), doc="injected faults (sitl/faults.py): sensors, motors, battery, links"),
     "targets": ListOf(Table({
         "name": Field(str, default="ugv", doc="label"),

@@ -150,6 +150,7 @@ BENCH = {
     ".venv/bin/python bench/sim_speed.py": "--seconds 0.05 --repeat 1",
     "QUATSTACK_PURE_PYTHON=1 .venv/bin/python bench/sim_speed.py": "--seconds 0.05 --repeat 1",
     ".venv/bin/python bench/quat_ops.py": "--repeat 1 --number 200",
+    ".venv/bin/python bench/faults.py --seeds 20": "--seeds 1 --only battery",
     ".venv/bin/python bench/controller_cost.py": "--calls 200 --repeat 1",
     ".venv/bin/python bench/kalman_cost.py": "--calls 200 --repeat 1",
     ".venv/bin/python bench/pso.py": "--problems 3 --repeat 1",
@@ -190,7 +191,7 @@ BENCH = {
 }
 # what each benchmark's table starts with (its header line; one of them, for a script of several tables)
 BENCH_TABLE = {
-    "sim_speed.py": "physics steps/s", "pso.py": "µs per step wall", "quat_ops.py": "numpy/pure", "controller_cost.py": "us/update",
+    "sim_speed.py": "physics steps/s", "faults.py": "worst detection s", "pso.py": "µs per step wall", "quat_ops.py": "numpy/pure", "controller_cost.py": "us/update",
     "kalman_cost.py": "filterpy µs", "controllers.py": "wrote", "onboard_tick.py": "µs per frame",
     "jsbsim_rotor_curve.py": "hover command", "sitl_mavlink.py": "sim s / wall s", "hil_codec.py": "real time",
     "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
@@ -223,6 +224,7 @@ ELSEWHERE = {
         "tests/test_scenarios_cli.py::test_the_documented_example_scenario_loads_and_flies",
     "docs/campaigns.md: [campaign]": "tests/test_campaign.py::test_the_documented_campaign_table_loads_and_flies",
     "docs/scenarios.md: [peers]": "tests/test_formation.py::test_the_documented_fleet_tables_load_and_fly",
+    "docs/scenarios.md: [[faults]]": "tests/test_faults.py::test_the_documented_faults_table_loads",
     "docs/scenarios.md: [[vehicles.commands]]": "tests/test_formation.py::test_the_documented_fleet_tables_load_and_fly",
     ".venv/bin/python -m missions.armband_script":
         "tests/test_armband.py::test_the_regeneration_command_writes_both_recordings",

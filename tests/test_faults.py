@@ -1,13 +1,20 @@
 """Injected faults and the failsafes they must trigger (sitl/faults.py, companion/fault_detector.py,
 missions/fault_trials.py): every case of the fault table flown in-process lockstep over a few seeds
 (bench/faults.py runs 20 and more), the scenario's [[faults]] checked, and the simulator's SIM_*
-parameters set over MAVLink on its targets link, with a fault they switch seen on the HIL link."""
+parameters set over MAVLink on its targets link, with a fault they switch seen on the HIL link, and a
+simulator killed under a running companion (real processes: that fault is about processes)."""
 
 from __future__ import annotations
 
 import asyncio
 import math
 import os
+import re
+import signal
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -15,7 +22,7 @@ import pytest
 from pymavlink import mavutil
 
 from missions.fault_trials import CASES, run_trial
-from sitl.faults import SIM_PARAMS, Fault, Faults, SimParamError
+from sitl.faults import KINDS, SIM_PARAMS, Fault, Faults, SimParamError
 from sitl.scenario import world_from_dict
 from sitl.sensors import ImuSample
 from vocabulary.toml_schema import ConfigError
@@ -34,6 +41,17 @@ def test_fault_is_detected_and_acted_on(case, seed):
     assert result.detected <= case.deadline
     if "landed" in case.outcome and result.outcome == "landed":
         assert result.touchdown_speed <= 1.5
+
+
+def test_the_documented_faults_table_loads():
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "scenarios.md").read_text()
+    section = doc.split("## Faults (`[[faults]]`)\n", 1)[1].split("\n## ", 1)[0]
+    (block,) = re.findall(r"```toml\n(.*?)```", section, re.S)
+    world = world_from_dict(tomllib.loads('[[vehicles]]\nposition = [0.0, 0.0, 0.0]\n' + block), "doc")
+    assert [f.kind for f in world.faults] == ["mocap_dropout", "motor_off"]
+    assert world.faults[1].args == {"motor": 1, "multiplier": 0.0} and world.faults[1].vehicle == 0
+    kinds = set(re.findall(r"^\| `(\w+)`(?:, `(\w+)`)? \|", section, re.M))
+    assert {k for pair in kinds for k in pair if k} == set(KINDS)
 
 
 def test_scenario_faults_are_checked_with_one_line_errors():
@@ -95,7 +113,7 @@ def test_sim_params_over_mavlink_on_the_targets_link(tmp_path):
     from sitl.sim_param_link import SIM_PARAM_COMPID, SIM_PARAM_SYSID as SIM_SYSID
     from sitl.scenario import build_world
 
-    world = build_world(world_from_dict(__import__("tomllib").loads(SCENARIO), "s"))
+    world = build_world(world_from_dict(tomllib.loads(SCENARIO), "s"))
 
     async def main():
         server = HilServer(world, base_port=0, lockstep=False, realtime=True, targets_link="udpin:127.0.0.1:0")
@@ -144,3 +162,32 @@ def test_sim_params_over_mavlink_on_the_targets_link(tmp_path):
     assert refused.get_type() == "STATUSTEXT" and "SIM_GPS_DISABLE" in refused.text
     assert gps_after is None
     assert world.faults.params["SIM_GPS_DISABLE"] == 1
+
+
+def test_simulator_killed_the_companion_stops_with_a_one_line_error(tmp_path):
+    """kill -9 of the simulator under a flying companion: the firmware link closes, and the companion
+    stops at once with one line naming the lost link (exit 1), no traceback, no hang."""
+    root = Path(__file__).resolve().parents[1]
+    sim = subprocess.Popen([sys.executable, "-m", "missions.cli", "sitl", "hover_noise", "--base-port", "0", "--speed", "1"],
+                           cwd=root, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    companion = None
+    try:
+        port = int(sim.stdout.readline().split()[3].rsplit(":", 1)[1])
+        companion = subprocess.Popen(
+            [sys.executable, "-m", "missions.cli", "companion", "--fc", f"tcp:127.0.0.1:{port}", "--gcs",
+             "udpin:127.0.0.1:0", "--state-dir", str(tmp_path / "state")],
+            cwd=root, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for line in companion.stdout:  # motion capture has come in: it has chosen its estimator
+            if "Estimator auto" in line:
+                break
+        sim.send_signal(signal.SIGKILL)
+        sim.wait(10)
+        _, err = companion.communicate(timeout=20)
+    finally:
+        for proc in (sim, companion):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait(10)
+    assert companion.returncode == 1
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("quatstack companion: error: sitl bridge:"), err

@@ -25,6 +25,7 @@ class GatedHover(Mode):
     PX4 = (12, 0)  # a main mode PX4 does not use: a ground station selects it as 12:0
     SELECTABLE = True
     OVERRIDES_ATTITUDE = True
+    FAULT_CHECKS = False  # the gate starves the motors on purpose: no thrust-loss failsafe for it
     PARAMS = [Param("GH_RAMP_S", 1.0, "s", "gated hover: time for the motor gate to open", min=0.01),
               Param("GH_KP", 3.0, "N m/rad", "gated hover: tilt gain", min=0.0),
               Param("GH_KD", 0.5, "N m s/rad", "gated hover: body-rate gain", min=0.0)]

@@ -75,7 +75,7 @@ def test_params_are_named_documented_and_do_not_clash_with_onboard():
         # FRM_: the FORMATION mode's and its planners' cost, PSO_: the PSO planner's, APF_ and FMPC_: the
         # baseline planners' (docs/FLEETS.md "Baselines"); PEER_: the peer link's; TGT_: the target filter's;
         # HOPF_: the HOPF_TRACK mode's and its generator's; ORB_: the ORBIT_PAIR mode's and its cost's
-        assert p.name.split("_")[0] in ("VEH", "MIS", "NAV", "FS", "LOOP", "CAL", "COM", "BAT", "TH", "TB",
+        assert p.name.split("_")[0] in ("VEH", "MIS", "NAV", "FS", "FD", "LOOP", "CAL", "COM", "BAT", "TH", "TB",
                                         "GST", "ARM", "PIR", "FRM", "PSO", "APF", "FMPC", "PEER", "TGT", "HOPF",
                                         "ORB"), p.name
         assert len(p.name) <= 16 and p.doc

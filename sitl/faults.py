@@ -48,7 +48,6 @@ KINDS = {
     "motor_stuck": ("rotor `motor` holds `value` (< 0: its command at the onset)", {"motor": 1, "value": -1.0}),
     "battery_sag": ("the pack's charge falls to `charge` %", {"charge": 6.0}),
 }
-LINKS = ("gcs", "firmware")
 
 
 @dataclass(frozen=True)
@@ -200,6 +199,8 @@ class Faults:
 
     def link_cut(self, i: int, t: float, link: str) -> bool:
         """The `link` ("gcs" or "firmware") of vehicle i is cut at t."""
+        if link not in ("gcs", "firmware"):
+            raise ValueError(f"link {link!r}: gcs or firmware")
         return self.active(i, f"{link}_link", t) is not None
 
     def sense(self, i: int, t: float, imu, mocap, gps):

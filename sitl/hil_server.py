@@ -48,6 +48,11 @@ and holds the last commands.  Paced ticks (speed, realtime, free-running stacks)
 some tens of µs of their wall-clock time: a Linux timerfd wakes the event loop (asyncio's own
 timers are rounded up to whole ms).
 
+Injected faults (sitl/faults.py, `world.faults`): the sensors' faults are applied to what is sampled
+here, a cut firmware link gets no messages and its HIL_ACTUATOR_CONTROLS are ignored (the motors hold);
+on the targets link the simulator also answers the PARAM protocol for its SIM_* fault parameters as
+system 250 (sitl/sim_param_link.py), so a ground station can break things at run time.
+
 Ground targets as MAVLink systems for a ground station (`targets_link`, a pymavlink connection
 string, udpin:HOST:PORT or udpout:HOST:PORT): the targets' HEARTBEAT and GLOBAL_POSITION_INT go
 there too (udpin: to every address that has sent), and a MANUAL_CONTROL whose `target` is a
@@ -90,6 +95,7 @@ import numpy as np
 
 from sitl.quadrotor import physics_step
 from sitl.sensors import Barometer, local_to_geodetic
+from sitl.sim_param_link import CRC_EXTRA as SIM_PARAM_CRC, SimParamServer
 from sitl.targets import TARGET_SYSID, TargetBroadcast
 from sitl.world import World
 from vocabulary import mavlink_codec as codec
@@ -338,7 +344,9 @@ class _TargetsLink(asyncio.DatagramProtocol):
         self.transport = None
         self.packers = [Packer(server.target_sysid_base + j, MAV_COMP_ID_AUTOPILOT1)
                         for j in range(len(server.world.targets))]
-        self._crc = {codec.HEARTBEAT.id: codec.HEARTBEAT.crc_extra, MANUAL_CONTROL.id: MANUAL_CONTROL.crc_extra}
+        self._crc = {codec.HEARTBEAT.id: codec.HEARTBEAT.crc_extra, MANUAL_CONTROL.id: MANUAL_CONTROL.crc_extra,
+                     **SIM_PARAM_CRC}
+        self.params = SimParamServer(server.world)  # the SIM_* fault parameters (sitl/sim_param_link.py)
 
     def connection_made(self, transport) -> None:
         self.transport = transport
@@ -350,6 +358,10 @@ class _TargetsLink(asyncio.DatagramProtocol):
             if frame.msgid == MANUAL_CONTROL.id:
                 m = MANUAL_CONTROL.decode(frame.payload)
                 self.server.manual_control(m.target, m.x, m.y)
+            elif frame.msgid in SIM_PARAM_CRC:
+                replies = self.params.handle(frame)
+                if replies and self.transport is not None and not self.transport.is_closing():
+                    self.transport.sendto(b"".join(replies), addr)
 
     def error_received(self, exc) -> None:  # a ground station went away
         pass
@@ -598,10 +610,13 @@ class HilServer:
                 self._last_baro[i] = baro
             mocap = vehicle.mocap.maybe_sample(t, state) if vehicle.mocap is not None else None
             gps = vehicle.gps.maybe_sample(t, state) if vehicle.gps is not None else None
+            faults = world.faults  # injected (sitl/faults.py): the scenario's and the SIM_* parameters'
+            imu, mocap, gps = faults.sense(i, t, imu, mocap, gps)
+            faults.drain(i, t, vehicle.battery)
             battery = (vehicle.battery.maybe_sample(t, vehicle.airframe.k_torque, body.motor_speeds)
                        if vehicle.battery is not None else None)
             link = self._links[i]
-            if link is None or not link.active or link.closed:
+            if link is None or not link.active or link.closed or faults.link_cut(i, t, "firmware"):
                 continue
             parts = []
             packer = link.packer
@@ -983,6 +998,8 @@ class HilServer:
             link.last_cmd_time_us = time_usec
         i = link.index
         vehicle = self.world.vehicles[i]
+        if self.world.faults.link_cut(i, self.world.t, "firmware"):
+            return  # the link is cut (an injected fault): the motors hold the last commands
         armed = bool(mode & MAV_MODE_FLAG_SAFETY_ARMED)
         commands = [0.0] * len(vehicle.commands)
         if armed:

@@ -124,8 +124,14 @@ def run(args) -> int:
     except BridgeError as exc:
         print(f"quatstack companion: error: {exc}", file=sys.stderr)
         return 2
+    from companion.loop_stats import loop_stats_from_env
     from companion.mavlink_server import LinkError
     from companion.process import run_onboard
+    try:
+        loop_stats = loop_stats_from_env(state_dir, args.sysid)  # off unless bench/soak.py asks
+    except ValueError as exc:
+        print(f"quatstack companion: error: {exc}", file=sys.stderr)
+        return 2
     from vocabulary.event_loop import run
     print(f"companion sys{args.sysid}: {airframe.name} on the {args.bridge} bridge ({args.fc}); ground stations "
           f"{', '.join(links)}", flush=True)  # then run_onboard's line: controller, estimator, origin
@@ -134,7 +140,7 @@ def run(args) -> int:
             vehicle_model(airframe), bridge, links, sysid=args.sysid, state_dir=state_dir,
             controller=args.controller, estimator=args.estimator, origin=origin, use_truth=args.truth,
             duration=args.duration, params=dict(args.param), armband=args.armband,
-            peer=args.peer,
+            peer=args.peer, on_tick=loop_stats,
             announce=lambda text: print(f"companion sys{args.sysid}: {text}", flush=True))))
     except (BridgeError, LinkError, ArmbandLinkError, PeerLinkError) as exc:
         print(f"quatstack companion: error: {exc}", file=sys.stderr)

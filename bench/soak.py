@@ -90,6 +90,14 @@ def cpu_seconds(pid: int) -> float | None:
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
 
 
+def machine_busy() -> tuple[float, float]:
+    """(busy, total) jiffies of all CPUs since boot (/proc/stat), for the machine's own load."""
+    with open("/proc/stat") as handle:
+        values = [int(v) for v in handle.readline().split()[1:]]
+    idle = values[3] + values[4]  # idle + iowait
+    return sum(values) - idle, sum(values)
+
+
 def slope_per_minute(minutes: list[float], values: list[float]) -> float | None:
     """Least-squares slope (unit per minute) of the samples after the first (the start-up one)."""
     pairs = [(t, v) for t, v in list(zip(minutes, values))[1:] if v is not None]
@@ -102,7 +110,7 @@ def slope_per_minute(minutes: list[float], values: list[float]) -> float | None:
 def mission_items(rng: random.Random, home: tuple[float, float]) -> list[PlanItem]:
     """5..20 waypoints (GLOBAL_RELATIVE_ALT), new positions and parameters each time."""
     lat, lon = home
-    return [PlanItem(seq, 3, 16, 0, 1, round(rng.uniform(0, 2), 2), round(rng.uniform(0.2, 1.0), 2), 0.0,
+    return [PlanItem(seq, 3, 16, int(seq == 0), 1, round(rng.uniform(0, 2), 2), round(rng.uniform(0.2, 1.0), 2), 0.0,
                      float("nan"), lat + rng.uniform(-2e-4, 2e-4), lon + rng.uniform(-2e-4, 2e-4),
                      round(rng.uniform(1.0, 5.0), 2)) for seq in range(rng.randint(5, 20))]
 
@@ -168,10 +176,12 @@ class Missions:
         self.failed: Counter = Counter()
         self.errors: list[str] = []
         self.per_vehicle: Counter = Counter()
+        self.times: list[tuple[str, int, float, float]] = []  # client, sysid, epoch s start, end
         self.lock = threading.Lock()
 
-    def record(self, client: str, sysid: int, ok: bool | None, error: str = "") -> None:
+    def record(self, client: str, sysid: int, ok: bool | None, error: str = "", started: float = 0.0) -> None:
         with self.lock:
+            self.times.append((client, sysid, started, time.time()))
             if ok is None:
                 self.failed[client] += 1
                 self.errors.append(f"{client} sys{sysid}: {error}")
@@ -200,15 +210,24 @@ def pymavlink_missions(api_ports: list[int], every: float, missions: Missions, s
         sysid = sysids[k % len(sysids)]
         k += 1
         items = mission_items(rng, ORIGIN[:2])
+        started = time.time()
         try:
             with GcsClient(f"udpin:127.0.0.1:{api_ports[sysid - 1]}", sysid=sysid, timeout=10.0) as gcs:
                 gcs.upload_mission(items)
-                missions.record("pymavlink", sysid, same_items(items, gcs.download_mission()))
+                missions.record("pymavlink", sysid, same_items(items, gcs.download_mission()), started=started)
         except Exception as exc:  # a GcsError or a timeout: counted as a failed round trip, and the soak goes on
-            missions.record("pymavlink", sysid, None, str(exc))
+            missions.record("pymavlink", sysid, None, str(exc), started)
 
 
 def mavsdk_client(port: int, every: float, missions: Missions, stopping: threading.Event, heard: Counter) -> None:
+    from mavsdk.logging import LogLevel, log_subscribe
+
+    def quiet(level, message, file, line) -> bool:  # MAVSDK's console lines: counted, not printed
+        if level >= LogLevel.WARN:
+            heard["warnings"] += 1
+        return True
+    log_subscribe(quiet)
+
     async def session():
         from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
@@ -225,11 +244,13 @@ def mavsdk_client(port: int, every: float, missions: Missions, stopping: threadi
                     if stopping.is_set():
                         break
                     items = mission_items(rng, ORIGIN[:2])
+                    started = time.time()
                     try:
                         await gcs.upload(items)
-                        missions.record("MAVSDK", MAVSDK_SYSID, same_items(items, await gcs.download()))
+                        missions.record("MAVSDK", MAVSDK_SYSID, same_items(items, await gcs.download()),
+                                        started=started)
                     except Exception as exc:  # counted, and the soak goes on
-                        missions.record("MAVSDK", MAVSDK_SYSID, None, str(exc))
+                        missions.record("MAVSDK", MAVSDK_SYSID, None, str(exc), started)
             finally:
                 counter.cancel()
                 await asyncio.gather(counter, return_exceptions=True)
@@ -299,6 +320,8 @@ def soak(args) -> dict:
         loop_files = {s: tmp / "state" / f"sys{s}" / FILE_NAME for s in range(1, args.vehicles + 1)}
         t0 = time.monotonic()
         cpu0 = {pid: cpu_seconds(pid) for pid in names}
+        busy0 = machine_busy()
+        result["load_start"] = os.getloadavg()
         counts0 = (Counter(listener.counts), Counter(forwarded.counts) if forwarded else Counter(),
                    Counter(mavsdk_heard))
         end = t0 + args.minutes * 60.0
@@ -309,7 +332,9 @@ def soak(args) -> dict:
             time.sleep(max(0.0, next_sample - time.monotonic()))
             now = time.monotonic()
             cpu1 = {pid: cpu_seconds(pid) for pid in names}
+            busy1 = machine_busy()
             sample = {"minute": (now - t0) / 60.0, "load": os.getloadavg()[0],
+                      "machine_busy": (busy1[0] - busy0[0]) / max(1, busy1[1] - busy0[1]),
                       "alive": launch.alive() and (mavproxy is None or mavproxy.poll() is None),
                       "rss_kb": {names[pid]: rss_kb(pid) for pid in names},
                       "cpu": {names[pid]: (None if cpu1[pid] is None or cpu0[pid] is None
@@ -318,11 +343,12 @@ def soak(args) -> dict:
                       "loop": {s: last_loop_line(path) for s, path in loop_files.items()},
                       "missions": dict(missions.done)}
             samples.append(sample)
-            cpu0, previous = cpu1, now
+            cpu0, busy0, previous = cpu1, busy1, now
             print(f"sample {len(samples)}: minute {sample['minute']:.2f}, load {sample['load']:.2f}", flush=True)
             if now >= end - 1e-6:
                 break
         seconds = time.monotonic() - t0
+        result["load_end"] = os.getloadavg()
         counts1 = (Counter(listener.counts), Counter(forwarded.counts) if forwarded else Counter(),
                    Counter(mavsdk_heard))
         result["rates"] = {
@@ -352,8 +378,9 @@ def soak(args) -> dict:
         shutil.rmtree(tmp, ignore_errors=True)
     result["missions"] = {"done": dict(missions.done), "mismatched": dict(missions.mismatched),
                           "failed": dict(missions.failed), "errors": missions.errors[:10],
-                          "per_vehicle": dict(missions.per_vehicle)}
+                          "per_vehicle": dict(missions.per_vehicle), "times": missions.times}
     result["clients"] = sorted(clients)
+    result["mavsdk_warnings"] = mavsdk_heard["warnings"]
     return result
 
 
@@ -365,15 +392,16 @@ def tables(r: dict) -> tuple[list[str], list[str]]:
     """(markdown lines, failed checks)."""
     samples, n = r["samples"], r["vehicles"]
     out, failed = [], []
-    out += ["| minute | load (1 min) | in the air | jitter p99 µs, median / worst vehicle | missed frames | "
-            "companions RSS MB | CPU % all processes | mission round trips |", "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    out += ["| minute | load (1 min) | machine CPU busy % | in the air | jitter p99 µs, median / worst vehicle | missed frames | "
+            "companions RSS MB | CPU % of one core, soak processes | mission round trips |",
+            "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for s in samples:
         loops = [line for line in s["loop"].values() if line]
         p99 = [line["jitter_p99_us"] for line in loops if "jitter_p99_us" in line]
         up = sum(1 for a in s["altitude"].values() if a is not None and a > 1.0)
         rss = sum(v for k, v in s["rss_kb"].items() if k.startswith("the companion") and v)
         cpu = sum(v for v in s["cpu"].values() if v)
-        out.append(f"| {s['minute']:.1f} | {s['load']:.2f} | {up}/{n} | "
+        out.append(f"| {s['minute']:.1f} | {s['load']:.2f} | {100 * s['machine_busy']:.0f} | {up}/{n} | "
                    f"{fmt(statistics.median(p99) if p99 else None)} / {fmt(max(p99) if p99 else None)} | "
                    f"{sum(line.get('missed', 0) for line in loops)} | {rss / 1024:.0f} | {100 * cpu:.0f} | "
                    f"{sum(s['missions'].values())} |")
@@ -472,6 +500,11 @@ def main() -> int:
         Path(args.json).write_text(json.dumps(result, indent=1, default=str))
     lines, failed = tables(result)
     print("\n".join(lines))
+    start, end = result.get("load_start"), result.get("load_end")
+    if start and end:
+        print(f"\nmachine: {result['cpus']} CPUs, load average (1 / 5 / 15 min) "
+              f"{' / '.join(f'{x:.2f}' for x in start)} at the first sample, {' / '.join(f'{x:.2f}' for x in end)} "
+              f"at the last; MAVSDK logged {result['mavsdk_warnings']} warnings")
     print("\nchecks: " + ("all passed" if not failed else f"{len(failed)} failed"))
     for line in failed:
         print(f"  FAILED {line}")

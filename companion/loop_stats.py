@@ -8,7 +8,7 @@ Off unless the environment asks (bench/soak.py sets both for the processes it st
 Each line covers the ticks since the previous one: `ticks`, jitter = |wall interval − frame
 interval| between consecutive answered frames (the frames' own clock is the simulator's or the
 firmware's, so a missed frame is not counted as jitter) as `jitter_p50_us` / `jitter_p99_us` /
-`jitter_max_us`, `missed` (frames never seen, from gaps in the frame clock), `armed` and `in_air`
+`jitter_max_us`, `jitter_max_at` (epoch s of the worst tick), `missed` (frames never seen, from gaps in the frame clock), `armed` and `in_air`
 at the line, `rss_kb` (VmRSS) and, when traced, `traced_kb` / `traced_peak_kb`
 (tracemalloc.get_traced_memory()). Tracing is per system id because it slows every allocation
 (Python's tracemalloc hooks each one): traced companions pay it, the others run as they fly.
@@ -59,7 +59,9 @@ class LoopStats:
             dsim = np.diff(sim)
             jitter = np.abs(np.diff(wall) - dsim)
             period = float(np.median(dsim))
+            worst = int(np.argmax(jitter))
             out.update(jitter_p50_us=float(np.percentile(jitter, 50) * 1e6),
+                       jitter_max_at=time.time() - (self.clock() - wall[worst + 1]),  # epoch s of the worst tick
                        jitter_p99_us=float(np.percentile(jitter, 99) * 1e6),
                        jitter_max_us=float(jitter.max() * 1e6), period_us=period * 1e6,
                        missed=int(np.clip(np.rint(dsim / period) - 1, 0, None).sum()) if period > 0 else 0)

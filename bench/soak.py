@@ -240,7 +240,9 @@ def mavsdk_client(port: int, every: float, missions: Missions, stopping: threadi
             rng = random.Random(41)
             try:
                 while not stopping.is_set():
-                    await asyncio.sleep(every)
+                    wake = time.monotonic() + every
+                    while not stopping.is_set() and time.monotonic() < wake:
+                        await asyncio.sleep(0.2)
                     if stopping.is_set():
                         break
                     items = mission_items(rng, ORIGIN[:2])
@@ -260,11 +262,12 @@ def mavsdk_client(port: int, every: float, missions: Missions, stopping: threadi
         missions.record("MAVSDK", MAVSDK_SYSID, None, f"session: {exc}")
 
 
-def start_mavproxy(master_port: int, out_port: int, cwd: Path) -> subprocess.Popen | None:
-    script = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent)) or shutil.which("mavproxy.py")
-    if script is None:
-        return None
-    return subprocess.Popen([sys.executable, script, f"--master=udpin:127.0.0.1:{master_port}",
+def mavproxy_script() -> str | None:
+    return shutil.which("mavproxy.py", path=str(Path(sys.executable).parent)) or shutil.which("mavproxy.py")
+
+
+def start_mavproxy(master_port: int, out_port: int, cwd: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, mavproxy_script(), f"--master=udpin:127.0.0.1:{master_port}",
                              f"--out=udpout:127.0.0.1:{out_port}", "--no-state", "--nowait", "--streamrate=-1",
                              "--default-modules=link,param,wp,cmdlong"],
                             stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=cwd,
@@ -287,6 +290,9 @@ def soak(args) -> dict:
     os.environ[TRACEMALLOC_ENV] = args.tracemalloc
     mavproxy_port, mavproxy_out, mavsdk_port = free_udp_port(), free_udp_port(), free_udp_port()
     clients = set(args.clients.split(","))
+    if "mavproxy" in clients and mavproxy_script() is None:
+        print("soak: mavproxy.py is not installed (pip install -e '.[dev]'): no MAVProxy client", flush=True)
+        clients.discard("mavproxy")
     extra = ([f"udpout:127.0.0.1:{mavproxy_port}"] if "mavproxy" in clients else []) + \
             ([f"udpout:127.0.0.1:{mavsdk_port}"] if "mavsdk" in clients else [])
     launch = Launch(scenario, realtime=True, gcs_port=None, api_base=None, sim_base=0, state_root=tmp / "state",
@@ -299,12 +305,15 @@ def soak(args) -> dict:
     samples: list[dict] = []
     result = {"vehicles": args.vehicles, "sample_s": args.sample, "cpus": os.cpu_count(), "samples": samples}
     try:
+        begun = time.monotonic()
         launch.start(timeout=60.0)
+        print(f"soak: {len(launch.procs)} processes up in {time.monotonic() - begun:.1f} s", flush=True)
         listener.start()
         if forwarded is not None:
             forwarded.start()
             mavproxy = start_mavproxy(mavproxy_port, mavproxy_out, tmp)
         take_off(launch.api_ports, args.altitude)
+        print(f"soak: {args.vehicles} vehicles armed and taking off, {time.monotonic() - begun:.1f} s", flush=True)
         time.sleep(args.climb)  # the last one reaches its altitude before the first sample
         names = {p.pid: name for p, name in zip(launch.procs, launch.names)}
         if mavproxy is not None:
@@ -368,12 +377,9 @@ def soak(args) -> dict:
         listener.stop()
         if forwarded is not None:
             forwarded.stop()
-        if mavproxy is not None:
-            mavproxy.terminate()
-            try:
-                mavproxy.wait(5)
-            except subprocess.TimeoutExpired:
-                mavproxy.kill()
+        if mavproxy is not None:  # a client with nothing to save; it sits out SIGTERM for seconds
+            mavproxy.kill()
+            mavproxy.wait(5)
         launch.stop()
         shutil.rmtree(tmp, ignore_errors=True)
     result["missions"] = {"done": dict(missions.done), "mismatched": dict(missions.mismatched),

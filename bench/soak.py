@@ -27,8 +27,9 @@ per minute; traced memory slope; CPU mean / max), per vehicle (worst minute's ji
 message rates at each ground station against the configured rates, mission round trips).
 Exit status 1 when a check fails (printed under "checks"): a process died, a vehicle was not in
 the air at a sample, a mission came back different, a ground station did not hear a vehicle, a
-rate outside 0.5x .. 1.5x its configured value, a companion wrote no loop line. --json FILE keeps
-every sample.
+rate outside 0.5x .. 1.5x its configured value, a companion wrote no loop line; the state directory
+(every process's log, the companions' loop lines and tlogs) is then kept and named. --json FILE
+keeps every sample.
 """
 
 from __future__ import annotations
@@ -381,11 +382,11 @@ def soak(args) -> dict:
             mavproxy.kill()
             mavproxy.wait(5)
         launch.stop()
-        shutil.rmtree(tmp, ignore_errors=True)
     result["missions"] = {"done": dict(missions.done), "mismatched": dict(missions.mismatched),
                           "failed": dict(missions.failed), "errors": missions.errors[:10],
                           "per_vehicle": dict(missions.per_vehicle), "times": missions.times}
     result["clients"] = sorted(clients)
+    result["state_dir"] = str(tmp)
     result["mavsdk_warnings"] = mavsdk_heard["warnings"]
     return result
 
@@ -514,6 +515,10 @@ def main() -> int:
     print("\nchecks: " + ("all passed" if not failed else f"{len(failed)} failed"))
     for line in failed:
         print(f"  FAILED {line}")
+    if failed:  # the logs and loop lines of every process, to find out why
+        print(f"kept for a look: {result['state_dir']} (sitl.log, companion-sysN.log, sysN/loop_stats.jsonl, tlogs)")
+    else:
+        shutil.rmtree(result["state_dir"], ignore_errors=True)
     return 1 if failed else 0
 
 

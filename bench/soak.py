@@ -7,8 +7,8 @@ Starts what `quatstack up --realtime` starts (missions/launcher.py's Launch: `qu
 --vehicles thesis quads 3 m apart, and three ground stations:
 - pymavlink (this process): one listener on the ground-station port every vehicle sends to,
   counting each vehicle's messages; a commander that arms every vehicle and takes it off to
-  --altitude through its API port (missions/gcs_client.py), then, round robin over vehicles 2..N,
-  uploads a mission (5 to 20 waypoints, new positions every time), downloads it and compares
+  --altitude through its API port (missions/gcs_client.py), then, round robin over vehicles 2..N
+  (1..N without MAVSDK), uploads a mission (5 to 20 waypoints, new positions every time), downloads it and compares
   item by item, one transfer every --mission-every s;
 - MAVSDK (mavsdk 4.x native, a thread of this process) on a link of its own: telemetry position
   of vehicle 1 counted, and the same upload / download / compare on vehicle 1;
@@ -144,6 +144,7 @@ class Counting(threading.Thread):
         self.heartbeat = heartbeat
         self.counts: Counter = Counter()
         self.altitude: dict[int, float] = {}  # sysid -> height above the origin, m (LOCAL_POSITION_NED)
+        self.texts: dict[int, list[str]] = {}  # sysid -> its last STATUSTEXTs, for a vehicle that came down
         self.stopping = threading.Event()
 
     def run(self):
@@ -161,6 +162,9 @@ class Counting(threading.Thread):
             self.counts[sysid, msg.get_type()] += 1
             if msg.get_type() == "LOCAL_POSITION_NED":
                 self.altitude[sysid] = -msg.z
+            elif msg.get_type() == "STATUSTEXT":
+                self.texts.setdefault(sysid, []).append(f"{time.strftime('%H:%M:%S')} {msg.text}")
+                del self.texts[sysid][:-5]
 
     def stop(self):
         self.stopping.set()
@@ -203,8 +207,9 @@ def take_off(api_ports: list[int], altitude: float) -> None:
             gcs.takeoff(altitude)
 
 
-def pymavlink_missions(api_ports: list[int], every: float, missions: Missions, stopping: threading.Event) -> None:
-    sysids = [s for s in range(1, len(api_ports) + 1) if s != MAVSDK_SYSID] or [1]
+def pymavlink_missions(api_ports: list[int], every: float, missions: Missions, stopping: threading.Event,
+                       leave_out: set[int]) -> None:
+    sysids = [s for s in range(1, len(api_ports) + 1) if s not in leave_out] or [1]
     rng = random.Random(14)
     k = 0
     while not stopping.wait(every):
@@ -321,7 +326,8 @@ def soak(args) -> dict:
             names[mavproxy.pid] = "MAVProxy"
         names[os.getpid()] = "this process (pymavlink + MAVSDK clients)"
         threads.append(threading.Thread(target=pymavlink_missions, daemon=True,
-                                        args=(launch.api_ports, args.mission_every, missions, stopping)))
+                                        args=(launch.api_ports, args.mission_every, missions, stopping,
+                                              {MAVSDK_SYSID} if "mavsdk" in clients else set())))
         if "mavsdk" in clients:
             threads.append(threading.Thread(target=mavsdk_client, daemon=True,
                                             args=(mavsdk_port, args.mission_every, missions, stopping, mavsdk_heard)))
@@ -350,6 +356,7 @@ def soak(args) -> dict:
                       "cpu": {names[pid]: (None if cpu1[pid] is None or cpu0[pid] is None
                                            else (cpu1[pid] - cpu0[pid]) / (now - previous)) for pid in names},
                       "altitude": {s: listener.altitude.get(s) for s in range(1, args.vehicles + 1)},
+                      "texts": {s: list(listener.texts.get(s, [])) for s in range(1, args.vehicles + 1)},
                       "loop": {s: last_loop_line(path) for s, path in loop_files.items()},
                       "missions": dict(missions.done)}
             samples.append(sample)
@@ -413,7 +420,9 @@ def tables(r: dict) -> tuple[list[str], list[str]]:
                    f"{sum(line.get('missed', 0) for line in loops)} | {rss / 1024:.0f} | {100 * cpu:.0f} | "
                    f"{sum(s['missions'].values())} |")
         if up < n:
-            failed.append(f"minute {s['minute']:.1f}: {n - up} vehicle(s) not in the air")
+            down = [v for v, a in s["altitude"].items() if a is None or a <= 1.0]
+            said = "; ".join(f"vehicle {v} last said: {' | '.join(s['texts'][v][-3:]) or 'nothing'}" for v in down)
+            failed.append(f"minute {s['minute']:.1f}: {n - up} vehicle(s) not in the air ({said})")
         if not s["alive"]:
             failed.append(f"minute {s['minute']:.1f}: a process has exited")
     minutes = [s["minute"] for s in samples]
@@ -500,6 +509,9 @@ def main() -> int:
     unknown = set(args.clients.split(",")) - {"mavsdk", "mavproxy", "pymavlink"}
     if unknown:
         parser.error(f"--clients: unknown {', '.join(sorted(unknown))} (mavsdk, mavproxy, pymavlink)")
+    traced = args.tracemalloc.strip()
+    if traced not in ("", "all") and not all(part.strip().isdigit() for part in traced.split(",")):
+        parser.error(f"--tracemalloc {traced!r}: expected system ids like 1,3, all, or ''")
     print(f"soak: {args.vehicles} vehicles in real time, {args.minutes:g} min, a sample every {args.sample:g} s, "
           f"{os.cpu_count()} CPUs, load {os.getloadavg()[0]:.2f}", flush=True)
     result = soak(args)

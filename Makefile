@@ -4,7 +4,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: demo test bench toss gestures fleets clean setup
+.PHONY: demo test bench toss gestures fleets reliability clean setup
 
 setup: $(STAMP)
 
@@ -47,3 +47,12 @@ fleets: $(STAMP)
 
 clean:
 	rm -rf $(VENV) $(OUT) *.egg-info build sitl/_quadrotor_step.*.so
+
+# The long runs of docs/RELIABILITY.md (about 1.5 h on 2 cores): signed links under attack, 10^6
+# mutated packets into each process, every failsafe over 20 seeds, kill -9 in the air, the soak.
+reliability: $(STAMP)
+	$(VENV)/bin/python bench/signing.py --frames 100000
+	$(VENV)/bin/python bench/fuzz.py
+	$(VENV)/bin/python bench/faults.py --seeds 20
+	$(VENV)/bin/python bench/restart.py --trials 20 --processes 5
+	$(VENV)/bin/python bench/soak.py --minutes 30 --vehicles 10

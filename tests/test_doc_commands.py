@@ -260,6 +260,8 @@ CANNOT_RUN = {
     "make toss": "the full toss campaign (8000 trials, hours); its two benches run reduced in BENCH",
     "make setup": "it rebuilds the .venv the tests run from; test_make_targets checks the target",
     "make gestures": "it rewrites docs/gestures/*.png in the checkout; its bench runs in BENCH into a scratch dir",
+    "make reliability": "the long runs of docs/RELIABILITY.md (about 1.5 h); each of its benches runs reduced in BENCH, "
+                        "test_make_targets checks the target",
     "make fleets": "it rewrites docs/FLEETS.md's study table and docs/fleets/*.png (60 flights, minutes); its bench "
                    "runs in BENCH into a scratch dir",
     "pip install -e '.[dev]'": "make setup's install (above)",
@@ -445,11 +447,17 @@ def test_benchmarks_run_reduced(shell, tmp_path, command):
 
 
 def test_make_targets():
-    for target in ("test", "setup"):  # what they would run, without running it (CANNOT_RUN)
+    for target in ("test", "setup", "reliability"):  # what they would run, without running it (CANNOT_RUN)
         proc = subprocess.run(["make", "-n", "-B", target], cwd=ROOT, capture_output=True,
                               text=True, timeout=30)
         assert proc.returncode == 0, proc.stderr
-        assert ("pytest" if target == "test" else "pip install") in proc.stdout
+        assert {"test": "pytest", "setup": "pip install", "reliability": "bench/soak.py"}[target] in proc.stdout
+    long_runs = re.findall(r"bench/\S+\.py[^\n]*", subprocess.run(
+        ["make", "-n", "-B", "reliability"], cwd=ROOT, capture_output=True, text=True, timeout=30).stdout)
+    documented = (ROOT / "docs" / "RELIABILITY.md").read_text()
+    for line in long_runs:  # every long run is one that docs/RELIABILITY.md names, and one BENCH reduces
+        assert line.strip() in documented, line
+        assert f".venv/bin/python {line.strip()}" in BENCH, line
 
 
 def test_make_demo(tmp_path):

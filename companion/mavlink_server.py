@@ -52,7 +52,8 @@ from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 from companion import identity, maintenance_commands  # noqa: E402
 from companion.battery_telemetry import battery_status  # noqa: E402
 from companion.failsafe import battery_level  # noqa: E402
-from companion.param_store import MAV_PARAM_TYPE_INT32, ParamStore, ParamTable, atomic_write_json  # noqa: E402
+from companion.param_store import (  # noqa: E402
+    MAV_PARAM_TYPE_INT32, ParamStore, ParamTable, atomic_write_json, owner_only, private_dir)
 from companion.params import ParamError  # noqa: E402
 from companion.local_frame import FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_LOCAL_NED, GLOBAL_FRAMES  # noqa: E402
 from companion.mission_items import (  # noqa: E402
@@ -139,8 +140,8 @@ class Tlog:
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "ab")
+        private_dir(self.path.parent)
+        self._f = open(self.path, "ab", opener=owner_only)  # 0600, as every file of the state directory
 
     def write(self, packet: bytes) -> None:
         if self._f is not None:

@@ -83,6 +83,19 @@ class Mission:
         self.set_index(seq)
         self._restart_item()
 
+    def progress(self) -> dict:
+        """Where the mission is (JSON-ready): what a restarted process needs to continue it."""
+        return {"index": self.index, "started": self.started, "speed": self.speed,
+                "jumps": {str(seq): left for seq, left in self._jumps.items()}}
+
+    def restore_progress(self, progress: dict) -> None:
+        """Back to a saved `progress()` (after a restart in the air); the current item starts afresh."""
+        self._jumps = {int(seq): int(left) for seq, left in (progress.get("jumps") or {}).items()}
+        self.speed = progress.get("speed")
+        self.started = True
+        self.set_index(int(progress["index"]), force=True)
+        self._restart_item()
+
     def rewind(self) -> None:
         """Start over from the first item (a finished mission, flown again): not started until flown."""
         self._jumps.clear()

@@ -54,6 +54,7 @@ class ModeManager:
         self._held_yaw_rate = None
         self._previous: Reference | None = None  # the answer before it
         self._previous_t = 0.0
+        self.resume = None  # a saved flying state to decide on after a restart (companion/flight_state.py)
 
     # -- what is flying
 
@@ -161,6 +162,16 @@ class ModeManager:
             ctx.frame.home = tuple(state.p)  # home is where it armed, on the ground (PX4, ArduPilot)
         ctx.reset_references()
 
+    def resume_armed(self, name: str) -> None:
+        """Armed again in the air after a restart, flying mode `name` (companion/flight_state.py): home
+        is kept, no pre-arm checks (the vehicle is flying; refusing would drop it)."""
+        self.detector.airborne()
+        self._activate(self.modes["ARMED"])
+        self.failsafes.armed_at = self.ctx.now
+        self.ctx.reset_references()
+        self.selected = "HOLD"
+        self.force_mode(name)
+
     def start_scripted(self, name: str, preselect: bool = False, **args) -> CommandResult:
         """Armed at once, without the pre-arm checks, in mode `name` (a scripted run, in-process);
         preselect: asked for as a ground station asks (set_mode's preselect)."""
@@ -234,6 +245,8 @@ class ModeManager:
         """One pass of the position loop."""
         ctx = self.ctx
         ctx.t, ctx.state = t, state
+        if self.resume is not None and (self.armed or self.resume.decide(self, t, state)):
+            self.resume = None
         if ctx.home is None and not self.armed and ctx.health.pose_time is not None and ctx.frame.known \
                 and resting(ctx.health, self.params, state):
             ctx.frame.home = tuple(state.p)  # a first home where it rests (PX4: on the ground); arming renews it

@@ -56,14 +56,33 @@ class ParamStore:
 
 
 def atomic_write_json(path: Path, data) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Replace `path` with `data` as JSON, atomically (a crash leaves the old file or the new one),
+    readable by its owner only (0600: a state directory is nobody else's business)."""
+    private_dir(path.parent)
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
+    with open(tmp, "w", opener=owner_only) as f:
         json.dump(data, f, indent=1)
         f.write("\n")
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
+
+
+def private_dir(path: str | Path) -> Path:
+    """The directory, created 0700 (parents too) or made 0700 if it is ours and others may read it."""
+    path = Path(path)
+    path.mkdir(mode=0o700, parents=True, exist_ok=True)
+    info = path.stat()
+    if info.st_uid == os.getuid() and info.st_mode & 0o077:
+        path.chmod(0o700)
+    return path
+
+
+def owner_only(path, flags: int) -> int:
+    """An `open(..., opener=owner_only)` that creates the file 0600 and makes an old one 0600 too."""
+    fd = os.open(path, flags, 0o600)
+    os.fchmod(fd, 0o600)
+    return fd
 
 
 class ParamTable:

@@ -27,9 +27,13 @@ the armband and peer sockets (they feed the new vehicle).
 from __future__ import annotations
 
 import asyncio
+import logging
+import time
 from pathlib import Path
 
 from companion.armband_link import ArmbandLink, open_armband_link
+from companion.flight_state import Resume, flying, snapshot
+from companion.flight_state_store import FILE_NAME as FLIGHT_STATE_FILE, FlightStateStore
 from companion.peer_link import PeerLink, open_peer_link
 from companion.control.base import VehicleModel
 from companion.local_frame import ORIGIN_FIXED, place_text
@@ -38,6 +42,9 @@ from companion.onboard import Onboard
 from companion.modes.registry import MODES
 from companion.tick import OnboardTick
 from companion.vehicle import Vehicle
+
+log = logging.getLogger("quatstack.process")
+STATE_CHECK_EVERY = 0.05  # s of link clock between looks at the flight state (writes: STATE_RATE)
 
 
 async def run_onboard(model: VehicleModel, bridge, links: list[str], sysid: int = 1,
@@ -77,6 +84,8 @@ class OnboardProcess:
         self._build_args = (model, links, sysid, state_dir, controller, estimator, origin, modes)
         self.tick: OnboardTick | None = None
         self.restarts = 0
+        self.flight_state = FlightStateStore(Path(state_dir) / FLIGHT_STATE_FILE) if state_dir is not None else None
+        self._keeping: asyncio.Task | None = None
         self.past_handler_errors: list[str] = []  # the servers' before the last restart
         self._restarting: asyncio.Task | None = None
         self._build()
@@ -103,6 +112,7 @@ class OnboardProcess:
         if self.peer_address is not None:
             self.peer = await open_peer_link(self.peer_address, self, self.sysid)
         await self.server.start()  # the stored parameters are applied here
+        self._resume_saved_flight()
         if self.announce is not None:
             self.announce(self.startup_line())
             if self.armband is not None:
@@ -114,6 +124,49 @@ class OnboardProcess:
                               f"{self.vehicle.params['PEER_RATE']:g} Hz")
         await self.bridge.start()
         self.tick = self._new_tick()
+        if self.flight_state is not None:
+            self._keeping = asyncio.get_running_loop().create_task(self._keep_flight_state())
+
+    def _resume_saved_flight(self) -> None:
+        """A flight state saved in the air, fresh enough: home and origin back now, and the position
+        loop decides from the sensors whether to re-arm (companion/flight_state.py)."""
+        vehicle, store = self.vehicle, self.flight_state
+        if store is None or not vehicle.params["STATE_RESUME"]:
+            return
+        saved, note = store.load(time.time(), vehicle.params["STATE_MAX_AGE"])
+        if note is not None:
+            log.warning(note)
+            self._tell(note)
+        if not flying(saved):
+            return
+        resume = Resume(saved)
+        resume.prepare(vehicle)
+        vehicle.manager.resume = resume
+        self._tell(f"flight state saved in the air in {saved.get('mode')}: resuming if the sensors say it is "
+                   "still flying")
+
+    def _tell(self, text: str) -> None:
+        if self.announce is not None:
+            self.announce(text)
+
+    async def _keep_flight_state(self) -> None:
+        """Write the flight state at STATE_RATE (flight_state_store.py), the fsync off the event loop.
+        Not while a saved state waits for its decision: that one is still the truth."""
+        loop, store = asyncio.get_running_loop(), self.flight_state
+        warned = False
+        while True:
+            vehicle = self.vehicle  # a restart swaps it
+            if vehicle.manager.resume is None:
+                content, now = snapshot(vehicle), loop.time()
+                if store.due(content, now, vehicle.params["STATE_RATE"]):
+                    store.mark(content, now)
+                    try:
+                        await loop.run_in_executor(None, store.write, content, time.time())
+                    except OSError as exc:
+                        if not warned:
+                            log.warning("flight state not saved: %s", exc)
+                            warned = True
+            await asyncio.sleep(STATE_CHECK_EVERY)
 
     def startup_line(self) -> str:
         """What runs, after the stored parameters are applied: controller, estimator, origin."""
@@ -185,6 +238,8 @@ class OnboardProcess:
                     if getattr(bridge, "frames_waiting", 0):  # frames queued: let the server run
                         await asyncio.sleep(0)
         finally:
+            if self._keeping is not None:
+                self._keeping.cancel()
             if self._restarting is not None:
                 try:
                     await self._restarting

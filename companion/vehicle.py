@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 
-from companion import (armband, contacts, failsafe, health, landing_detector, level_calibration, local_frame,
+from companion import (armband, contacts, failsafe, flight_state, health, landing_detector, level_calibration, local_frame,
                        mission_items, target_estimate)
 from companion.control.base import Reference, VehicleModel, VehicleState
 from companion.health import sensors_ok
@@ -43,14 +43,14 @@ from companion.modes.base import ModeCommand
 from companion.modes.guided import STREAM as OFFBOARD, Setpoint
 from companion.modes.registry import MODES
 from companion.params import Param, ParamSet
-from companion.reports import ACCEPTED, CommandResult, Event, Severity
+from companion.reports import ACCEPTED, CommandResult, Event, LandedState, Severity
 
 # MAV_STATE values of HEARTBEAT system_status
 MAV_STATE_BOOT, MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY = 1, 3, 4, 5, 6
 
 _SHARED_PARAMS = (context.PARAMS + health.PARAMS + landing_detector.PARAMS + failsafe.PARAMS + mission_items.PARAMS
                   + local_frame.PARAMS + contacts.PARAMS + target_estimate.PARAMS + level_calibration.PARAMS + armband.ARMBAND_PARAMS
-                  + [POSITION_LOOP_PARAM, PLANNER_LOOP_PARAM])
+                  + flight_state.PARAMS + [POSITION_LOOP_PARAM, PLANNER_LOOP_PARAM])
 
 
 def vehicle_params(modes=MODES) -> list[Param]:
@@ -106,6 +106,8 @@ class Vehicle:
 
     @property
     def landed_state(self):
+        if self.manager.resume is not None:  # restarted, not yet told by the sensors whether it flies
+            return LandedState.UNDEFINED
         return self.manager.detector.landed_state
 
     @property
@@ -124,7 +126,7 @@ class Vehicle:
             return MAV_STATE_CRITICAL
         if self.armed:
             return MAV_STATE_ACTIVE
-        return MAV_STATE_BOOT if self.state is None else MAV_STATE_STANDBY
+        return MAV_STATE_BOOT if self.state is None or self.manager.resume is not None else MAV_STATE_STANDBY
 
     @property
     def t(self) -> float:

@@ -115,7 +115,8 @@ def run(args) -> int:
               f"lists them)", file=sys.stderr)
         return 2
     state_dir = Path(args.state_dir or Path.home() / ".local" / "state" / "quatstack" / f"sys{args.sysid}")
-    state_dir.mkdir(parents=True, exist_ok=True)
+    from companion.param_store import private_dir
+    private_dir(state_dir)  # 0700: parameters, mission, flight state and tlogs are the operator's only
     links = args.gcs or ["udpout:127.0.0.1:14550", f"udpout:127.0.0.1:{14540 + args.sysid - 1}"]
     try:
         origin = tuple(args.origin) if args.origin is not None else None

@@ -44,6 +44,7 @@ import sys
 import time
 from pathlib import Path
 
+from companion.param_store import owner_only, private_dir
 from missions.scenario import load_scenario, resolve_scenario_path
 
 
@@ -143,7 +144,7 @@ class Launch:
 
     def _spawn(self, name: str, args: list[str], log: Path, cpus=None) -> subprocess.Popen:
         env = {**os.environ, "MAVLINK20": "1", "PYTHONUNBUFFERED": "1"}  # a log is up to date when read
-        out = open(log, "w")
+        out = open(log, "w", opener=owner_only)
         # A child inherits the CPU mask of the thread that starts it: pin this thread for the
         # spawn and put it back (no preexec_fn, which is unsafe with threads; no taskset needed).
         saved = None
@@ -164,7 +165,7 @@ class Launch:
         return proc
 
     def start(self, timeout: float = 30.0) -> "Launch":
-        self.state_root.mkdir(parents=True, exist_ok=True)
+        private_dir(self.state_root)
         sim_args = ["sitl", str(self.path), "--base-port", str(self.sim_base)]
         if self.speed:
             sim_args += ["--speed", str(self.speed)]

@@ -369,6 +369,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from missions.parent_watch import follow_parent
+    follow_parent()  # started by a launcher: die with it
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

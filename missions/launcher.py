@@ -16,7 +16,10 @@ rate as PEER_RATE (`peers=False`: no router; True: one even for a single vehicle
 Ground targets: a scenario with `[[targets]]` gets them as MAVLink systems for ground stations on
 UDP 127.0.0.1:targets_port (free by default; `quatstack up` asks for 14590), where a joystick's
 MANUAL_CONTROL to a target's system id drives it (`quatstack sitl --targets-link`).
-Children are started with this Python; stopping (or a crash of any child) stops them all.
+Children are started with this Python; stopping (or a crash of any child) stops them all, and
+they die with the launcher however it ends, kill -9 included (missions/parent_watch.py: start a
+launch from a thread that outlives it, the main one).  A port a child would listen on that a
+stale process holds already is a LaunchError naming that process (pid and command line).
 
 Logs: each child writes to its own file in the state directory (sitl.log, companion-sysN.log),
 kept after the stop; `exited()` names the children that are gone, with status and log.
@@ -45,6 +48,8 @@ import time
 from pathlib import Path
 
 from companion.param_store import owner_only, private_dir
+from missions.parent_watch import PARENT_ENV
+from missions.port_holder import port_holder
 from missions.scenario import load_scenario, resolve_scenario_path
 
 
@@ -143,7 +148,8 @@ class Launch:
         self.sim_addresses: list[str] = []
 
     def _spawn(self, name: str, args: list[str], log: Path, cpus=None) -> subprocess.Popen:
-        env = {**os.environ, "MAVLINK20": "1", "PYTHONUNBUFFERED": "1"}  # a log is up to date when read
+        env = {**os.environ, "MAVLINK20": "1", "PYTHONUNBUFFERED": "1",  # a log is up to date when read
+               PARENT_ENV: str(os.getpid())}  # the child dies with this process (missions/parent_watch.py)
         out = open(log, "w", opener=owner_only)
         # A child inherits the CPU mask of the thread that starts it: pin this thread for the
         # spawn and put it back (no preexec_fn, which is unsafe with threads; no taskset needed).
@@ -164,7 +170,28 @@ class Launch:
         self._log_files.append(out)
         return proc
 
+    def ports_held(self) -> list[str]:
+        """One line per port a child would listen on that another process holds already, naming it."""
+        wanted = [(self.sim_base + i, "tcp", f"the simulator's vehicle {i + 1}")
+                  for i in range(len(self.scenario.vehicles)) if self.sim_base]
+        wanted += [(port, "udp", f"the armband of vehicle {i + 1}") for i, port in enumerate(self.armband_ports)]
+        if self.peer_port:
+            wanted.append((self.peer_port, "udp", "the peer router"))
+        if self.targets_port:
+            wanted.append((self.targets_port, "udp", "the ground targets"))
+        held = []
+        for port, kind, what in wanted:
+            holder = port_holder(port, kind)
+            if holder is not None:
+                pid = holder.split()[1]
+                held.append(f"port {port} ({kind.upper()}, {what}) is held by {holder}: stop it (kill {pid}) "
+                            f"or choose another port")
+        return held
+
     def start(self, timeout: float = 30.0) -> "Launch":
+        held = self.ports_held()
+        if held:  # a stale process of an earlier launch, most likely: say who, rather than "address in use"
+            raise LaunchError(held[0])
         private_dir(self.state_root)
         sim_args = ["sitl", str(self.path), "--base-port", str(self.sim_base)]
         if self.speed:

@@ -74,10 +74,11 @@ def test_params_are_named_documented_and_do_not_clash_with_onboard():
         # GST_: the GESTURE mode's, PIR_: its pirouettes', ARM_: the armband attitude filter's;
         # FRM_: the FORMATION mode's and its planners' cost, PSO_: the PSO planner's, APF_ and FMPC_: the
         # baseline planners' (docs/FLEETS.md "Baselines"); PEER_: the peer link's; TGT_: the target filter's;
-        # HOPF_: the HOPF_TRACK mode's and its generator's; ORB_: the ORBIT_PAIR mode's and its cost's
+        # HOPF_: the HOPF_TRACK mode's and its generator's; ORB_: the ORBIT_PAIR mode's and its cost's; STATE_: the
+        # flight state kept for a restart in the air (companion/flight_state.py)
         assert p.name.split("_")[0] in ("VEH", "MIS", "NAV", "FS", "LOOP", "CAL", "COM", "BAT", "TH", "TB",
                                         "GST", "ARM", "PIR", "FRM", "PSO", "APF", "FMPC", "PEER", "TGT", "HOPF",
-                                        "ORB"), p.name
+                                        "ORB", "STATE"), p.name
         assert len(p.name) <= 16 and p.doc
         p.check(p.default)
 

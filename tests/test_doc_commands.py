@@ -184,6 +184,7 @@ BENCH = {
     ".venv/bin/python bench/pirouette.py --seeds 5 --figures docs/gestures":
         "--seeds 1 --airframes crazyflie --loops 1 --figures {tmp}",
     ".venv/bin/python bench/formation_scenarios.py": "formation3 --duration 1",
+    ".venv/bin/python bench/restart.py --trials 20 --processes 5": "--trials 1 --modes HOLD --processes 0",
     ".venv/bin/python bench/tracking.py --hopf": "--hopf --duration 3 --doc {tmp}/TRACKING.md --figures {tmp}/figures",
     ".venv/bin/python bench/tracking.py --orbit":
         "--orbit --duration 5 --workers 1 --doc {tmp}/TRACKING.md --figures {tmp}/figures",
@@ -197,6 +198,7 @@ BENCH_TABLE = {
     "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)", "gestures.py": "session: reference pitch",
     "fleets.py": "| method | converged", "tracking.py": ("| scenario | radius", "| scenario | drones"),
     "pirouette.py": "lost max m", "formation_scenarios.py": "| scenario | agents",
+    "restart.py": "| kind | trials | failures",
 }
 
 # Commands that run to their end, as written, in the scratch directory (test_finishing_commands).

@@ -54,14 +54,18 @@ def test_a_restart_in_hold_rearms_in_the_air_holds_and_keeps_home():
     assert any(t.startswith("Restarted in the air: armed, HOLD, home kept") for t in f.texts()), f.texts()
 
 
-def test_a_mission_continues_from_its_saved_item_and_finishes():
+def flying_the_square_until(index: int) -> Flight:
     f = Flight()
     f.take_off(2.0)
     f.v.set_mission(square())
     assert f.v.start_mission().ok
-    assert f.run(30, lambda: f.v.mission_index == 2)
-    saved = through_json(snapshot(f.v))
-    restart(f, saved)
+    assert f.run(30, lambda: f.v.mission_index == index)
+    restart(f, through_json(snapshot(f.v)))
+    return f
+
+
+def test_a_mission_continues_from_its_saved_item_and_finishes():
+    f = flying_the_square_until(2)
     f.v.set_mission(square())  # the stored mission, restored from mission.json
     assert f.run(40, lambda: f.v.mission_state == 5)  # MISSION_STATE_COMPLETE
     assert f.reached() == [2, 3]  # went on from item 2, not from the start
@@ -69,12 +73,7 @@ def test_a_mission_continues_from_its_saved_item_and_finishes():
 
 
 def test_another_stored_mission_is_not_continued_the_vehicle_holds():
-    f = Flight()
-    f.take_off(2.0)
-    f.v.set_mission(square())
-    assert f.v.start_mission().ok
-    assert f.run(30, lambda: f.v.mission_index == 1)
-    restart(f, through_json(snapshot(f.v)))
+    f = flying_the_square_until(1)
     f.v.set_mission(square(z=3.0))  # a different mission in the store
     f.run(1.0)
     assert f.v.armed and f.v.mode == "HOLD"

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from missions.parent_watch import PARENT_ENV
+from test_launcher import children  # noqa: E402  (pid -> command line of a process's children)
 
 ROOT = Path(__file__).resolve().parents[1]
 UP = [sys.executable, "-m", "missions.cli", "up", "hover", "--gcs-port", "0", "--api-port", "0", "--sim-port", "0",
@@ -39,14 +40,6 @@ def wait_until(predicate, what: str, seconds: float = 20.0) -> None:
 
 def says(path: Path, text: str) -> bool:
     return path.exists() and text in path.read_text(errors="replace")
-
-
-def children(pid: int) -> dict[int, str]:
-    found = {}
-    for task in Path(f"/proc/{pid}/task").iterdir():
-        for child in (task / "children").read_text().split():
-            found[int(child)] = Path(f"/proc/{child}/cmdline").read_text().replace("\0", " ")
-    return found
 
 
 @linux_only

@@ -212,6 +212,15 @@ ELSEWHERE = {
     "python3 -m venv ~/quatstack && ~/quatstack/bin/pip install dist/quatstack-*.whl":
         "tests/test_packaging.py::installed (a fresh venv, the wheel installed into it)",
     "~/quatstack/bin/quatstack demo --out /tmp/demo": "tests/test_packaging.py::test_installed_demo_flies_its_plan",
+    ".venv/bin/python -m pytest tests/test_restart_in_air.py -q":
+        "tests/test_restart_in_air.py::test_the_mission_goes_on_after_the_restart_and_lands (the file, in the suite)",
+    ".venv/bin/python -m pytest tests/test_flight_state.py -q":
+        "tests/test_flight_state.py::test_a_mission_continues_from_its_saved_item_and_finishes (the file, in the suite)",
+    ".venv/bin/python -m pytest tests/test_launcher_death.py -q":
+        "tests/test_launcher_death.py::test_killing_up_with_sigkill_stops_the_simulator_and_the_companion "
+        "(the file, in the suite)",
+    ".venv/bin/python -m pytest tests/test_deploy_unit.py -q":
+        "tests/test_deploy_unit.py::test_systemd_analyze_verify_finds_nothing (the file, in the suite)",
     "docs/mavlink.md: import asyncio":
         "tests/test_docs_examples.py::test_the_onboard_process_example_flies_on_the_local_bridge",
     "docs/modes.md: class GatedHover(Mode):": "tests/test_mode_plugins.py::test_docs_quote_the_example_modes_verbatim",
@@ -265,6 +274,12 @@ CANNOT_RUN = {
     "pip install py-spy": "needs PyPI; not a dependency (bench/sitl_mavlink.py --profile uses it)",
     "pip install 'quatstack[cluster]'": "needs PyPI; the cluster extra (distributed) is in the dev install, make setup",
     ".venv/bin/pip install -e '.[bench]'": "needs PyPI; pyswarms, for bench/pso.py only (which runs without it, in BENCH)",
+    "sudo useradd --system --user-group --no-create-home --shell /usr/sbin/nologin quatstack":
+        "root on a companion board; tests/test_deploy_unit.py checks the unit it installs",
+    "sudo cp deploy/quatstack-companion.service /etc/systemd/system/": "root on a companion board (above)",
+    "sudo install -D -m 0644 deploy/companion.env /etc/quatstack/companion.env": "root on a companion board (above)",
+    "sudo systemctl daemon-reload && sudo systemctl enable --now quatstack-companion":
+        "a system run by systemd (this one is not); the unit is checked by systemd-analyze in tests/test_deploy_unit.py",
     "docs/bridges.md: companion board (Raspberry Pi, Jetson)              PX4 flight controller":
         "a wiring diagram: a companion on a serial port (/dev/ttyAMA0) of a real PX4 board",
 }

@@ -31,8 +31,10 @@ Connection strings use pymavlink's grammar: udpin:HOST:PORT, udpout:HOST:PORT, u
 tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyAMA0:921600 (default baud 115200); --bridge sitl takes
 tcp:, udpin: or udpout:; --armband takes udpin: (`quatstack armband --to udp:127.0.0.1:14650`
 sends to it); --peer takes udpout: (a `quatstack peers` router, e.g. --peer udpout:127.0.0.1:14600)
-or udpin: (docs/FLEETS.md "Peer link"). Parameters and the stored mission persist in --state-dir;
-every flight writes a .tlog there. The MAVLink interface: docs/mavlink.md.
+or udpin: (docs/FLEETS.md "Peer link"). Parameters, the stored mission and the flight state persist
+in --state-dir (0700, files 0600), and every flight writes a .tlog there: started again after a crash
+in the air, the companion re-arms and holds or continues the mission (docs/mavlink.md "Restart in the
+air"). The MAVLink interface: docs/mavlink.md.
 """
 
 

@@ -14,18 +14,25 @@ height lost, sink, home drift; then the failed trials, if any.
 from __future__ import annotations
 
 import argparse
+import math
+import shutil
 import tempfile
 import time
 from pathlib import Path
 
-from missions.restart_trial import in_process_trial, process_trial
+from missions.restart_trial import Trial, in_process_trial, process_trial
 
 MODES = ("MISSION", "HOLD", "RTL")
 
 
 def row(name: str, trials: list, seconds: float) -> str:
     failed = [t for t in trials if not t.ok]
-    worst = (max(t.height_loss for t in trials), max(t.sink for t in trials), max(t.home_drift for t in trials))
+    def worst_of(values) -> float:  # a trial that never got that far has no figure (NaN)
+        known = [v for v in values if not math.isnan(v)]
+        return max(known) if known else math.nan
+
+    worst = (worst_of(t.height_loss for t in trials), worst_of(t.sink for t in trials),
+             worst_of(t.home_drift for t in trials))
     return (f"| {name} | {len(trials)} | {len(failed)} | {worst[0]:.2f} | {worst[1]:.2f} | {worst[2]:.3f} | "
             f"{sum(t.touched_ground for t in trials)} | {seconds / len(trials):.1f} |")
 
@@ -50,8 +57,15 @@ def main() -> None:
         started = time.perf_counter()
         trials = []
         for n in range(args.processes):
-            with tempfile.TemporaryDirectory() as tmp:
-                trials.append(process_trial(Path(tmp), kill_after_item=1 + n % 3))
+            workdir = Path(tempfile.mkdtemp(prefix="restart-trial-"))
+            try:
+                trial = process_trial(workdir, kill_after_item=1 + n % 3)
+            except Exception as exc:  # a flight that could not finish is a failed trial, kept for a look
+                trial = Trial("processes", f"MISSION item {1 + n % 3}", finished=False,
+                              resumed_text=f"{type(exc).__name__}: {exc} (logs in {workdir})")
+            trials.append(trial)
+            if trial.ok:
+                shutil.rmtree(workdir, ignore_errors=True)
         print(row("processes, kill -9 in MISSION (lockstep)", trials, time.perf_counter() - started), flush=True)
         failures += [("processes", n, t) for n, t in enumerate(trials) if not t.ok]
     for kind, n, t in failures:

@@ -220,7 +220,8 @@ class ModeManager:
         if self.planner_gate.due(t):
             self.plan(t)
         key = (self.armed, self.active)
-        if not self.position_gate.due(t) and key == self._held_key:
+        # a restart waiting for its decision runs the position loop every tick: the motors are off until then
+        if not self.position_gate.due(t) and key == self._held_key and self.resume is None:
             self.ctx.t, self.ctx.state = t, state
             held = self._held
             if held is None:

@@ -22,6 +22,12 @@ build them: parameters and mission restored from the state directory, a new tlog
 from 0, no armed state, no home, a fresh estimator.  The bridge (the flight controller or the
 simulator) stays connected, as a flight controller's link survives a companion reboot, and so does
 the armband and peer sockets (they feed the new vehicle).
+
+Flight state (with a state directory): while armed it is saved at STATE_RATE (an asyncio task, the
+fsync in an executor thread: companion/flight_state_store.py); at start, a state saved in the air
+less than STATE_MAX_AGE ago puts home and the origin back and lets the position loop decide from
+the sensors whether to re-arm and hold or continue (companion/flight_state.py): a process killed in
+the air and started again carries on.
 """
 
 from __future__ import annotations

@@ -30,8 +30,8 @@ from __future__ import annotations
 
 import math
 
-from companion import (armband, contacts, failsafe, flight_state, health, landing_detector, level_calibration, local_frame,
-                       mission_items, target_estimate)
+from companion import (armband, contacts, failsafe, flight_state, health, landing_detector, level_calibration,
+                       local_frame, mission_items, target_estimate)
 from companion.control.base import Reference, VehicleModel, VehicleState
 from companion.health import sensors_ok
 from companion.loops import PLANNER_LOOP_PARAM, POSITION_LOOP_PARAM

@@ -52,7 +52,8 @@ def test_systemd_analyze_security_rates_the_unit_low_with_every_promised_setting
 
 
 def test_only_the_state_directory_is_writable_and_only_serial_devices_open():
-    settings = [line.split("=", 1) for line in UNIT.read_text().splitlines() if "=" in line and not line.startswith("#")]
+    lines = [line for line in UNIT.read_text().splitlines() if "=" in line and not line.startswith("#")]
+    settings = [line.split("=", 1) for line in lines]
     values: dict[str, list[str]] = {}
     for key, value in settings:
         values.setdefault(key.strip(), []).append(value.strip())

@@ -93,7 +93,9 @@ def process_trial(workdir: Path, kill_after_item: int = 2, plan: Path = PLAN) ->
     restarted = None
     with launch:
         companion = launch.procs[-1]
-        with GcsClient(connect=f"udpin:127.0.0.1:{launch.gcs_port}", timeout=20.0) as gcs:
+        # fly() gives the vehicle up after `timeout` s without a HEARTBEAT: the new process must start
+        # (Python, numpy, pymavlink) within it, which on a loaded machine takes tens of seconds
+        with GcsClient(connect=f"udpin:127.0.0.1:{launch.gcs_port}", timeout=90.0) as gcs:
             gcs.param_set("NAV_CRUISE", 1.5)  # a parameter set before the crash: it must survive
 
             def on_line(line: str) -> None:

@@ -19,6 +19,7 @@ vehicle can stop.  A STATUSTEXT says what happened either way.
 from __future__ import annotations
 
 import hashlib
+import math
 
 from companion.params import Param
 from companion.reports import Severity
@@ -60,8 +61,24 @@ def snapshot(vehicle) -> dict:
 
 
 def flying(saved: dict | None) -> bool:
-    """The saved state was armed in the air (the only one a restart acts on)."""
-    return bool(saved) and saved.get("format") == FORMAT and bool(saved.get("armed")) and bool(saved.get("in_air"))
+    """The saved state was armed in the air (the only one a restart acts on), and is well formed:
+    a hand-edited or damaged file is ignored here, never met by the flight loop."""
+    if not (isinstance(saved, dict) and saved.get("format") == FORMAT and saved.get("armed") is True
+            and saved.get("in_air") is True and isinstance(saved.get("mode"), str)):
+        return False
+    mission = saved.get("mission")
+    return (_point(saved.get("home"), optional=True) and _point(saved.get("origin"), optional=True)
+            and isinstance(mission, dict) and isinstance(mission.get("index"), int)
+            and isinstance(mission.get("jumps", {}), dict)
+            and all(isinstance(v, int) and str(k).isdigit() for k, v in mission.get("jumps", {}).items())
+            and (mission.get("speed") is None or isinstance(mission.get("speed"), (int, float))))
+
+
+def _point(value, optional: bool = False) -> bool:
+    if value is None:
+        return optional
+    return (isinstance(value, list) and len(value) == 3
+            and all(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in value))
 
 
 class Resume:

@@ -130,3 +130,13 @@ def test_writes_are_bounded_by_state_rate_and_skip_an_unchanged_disarmed_state()
     assert store.due(armed, 0.2, 5.0)
     store.mark(armed, 0.2)
     assert store.due(armed, 0.4, 5.0)  # armed: rewritten at STATE_RATE, its age tells it is fresh
+
+
+def test_a_damaged_or_hand_edited_state_is_ignored_not_flown():
+    f = Flight()
+    f.take_off(2.0)
+    good = through_json(snapshot(f.v))
+    assert flying(good)
+    for key, bad in (("home", [0.0, "x", 1.0]), ("home", [0.0, 1.0]), ("origin", [float("nan"), 0.0, 0.0]),
+                     ("mission", {"index": "2"}), ("armed", 1), ("mode", None)):
+        assert not flying({**good, key: bad}), (key, bad)

@@ -12,7 +12,8 @@ bench/restart.py run them.
 
 The process trial flies the demo plan (take-off, a 5 m square 3 m up, land) with the ground-station
 client on `quatstack up`'s processes (missions/launcher.py), kills the companion with SIGKILL once
-`kill_after_item` is reached, and starts it again with the same command line: in lockstep the
+`kill_after_item` is reached and the tlog has been flushed after it (so what it must hold is known),
+and starts it again with the same command line: in lockstep the
 simulator's clock waits while no flight stack is connected, so the motors are off only between the
 new process's first frames and its decision.  The in-process trial stops answering for `outage` s
 of flight (the motors off, the vehicle falling: what a real-time restart costs), then builds new
@@ -27,6 +28,7 @@ import os
 import random
 import signal
 import subprocess
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -102,6 +104,7 @@ def process_trial(workdir: Path, kill_after_item: int = 2, plan: Path = PLAN) ->
                 nonlocal restarted
                 trial.texts.append(line)
                 if restarted is None and line.startswith(f"reached item {kill_after_item} "):
+                    info["tlog_flushed"] = _next_flush(state / "sys1")  # the reach is on disk: the kill may not lose it
                     info["home_before"], info["t_kill"] = gcs.state.home, gcs.state.vehicle_time
                     os.kill(companion.pid, signal.SIGKILL)
                     companion.wait()
@@ -135,6 +138,15 @@ def process_trial(workdir: Path, kill_after_item: int = 2, plan: Path = PLAN) ->
     last = len(mission.items) - 1
     trial.finished = summary.landed and summary.disarmed and last in info["reached_after"]
     return trial
+
+
+def _next_flush(state_dir: Path, bound: float = 30.0) -> int:
+    """Wait for the running tlog's next flush (it flushes every second of wall clock); its size then."""
+    tlog = max(state_dir.glob("*.tlog"), key=lambda p: p.stat().st_mtime)
+    size, end = tlog.stat().st_size, time.monotonic() + bound
+    while tlog.stat().st_size == size and time.monotonic() < end:
+        time.sleep(0.02)
+    return tlog.stat().st_size
 
 
 # ---------------------------------------------------------------- in-process

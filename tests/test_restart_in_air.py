@@ -61,6 +61,7 @@ def test_the_killed_runs_tlog_reads_with_mavlogdump(trial):
     assert dump.returncode == 0 and "Traceback" not in dump.stderr, dump.stderr
     lines = dump.stdout.splitlines()
     assert sum("HEARTBEAT" in line for line in lines) >= 2
-    # complete up to the last flush before the kill (1 s of wall clock): the items before it were told
+    # complete up to the last flush before the kill (the trial waits for one after the reach)
+    assert tlogs[0].stat().st_size >= trial.extra["tlog_flushed"]
     reached = [line for line in lines if "MISSION_ITEM_REACHED" in line]
-    assert any("seq : 1" in line for line in reached), reached
+    assert any(f"seq : {KILL_AFTER_ITEM}" in line for line in reached), reached

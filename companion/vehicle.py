@@ -30,8 +30,8 @@ from __future__ import annotations
 
 import math
 
-from companion import (armband, contacts, failsafe, fault_detector, gcs_allow, health, landing_detector,
-                       level_calibration, local_frame, mission_items, target_estimate)
+from companion import (armband, contacts, failsafe, fault_detector, flight_state, gcs_allow, health,
+                       landing_detector, level_calibration, local_frame, mission_items, target_estimate)
 from companion.control.base import Reference, VehicleModel, VehicleState
 from companion.health import sensors_ok
 from companion.loops import PLANNER_LOOP_PARAM, POSITION_LOOP_PARAM
@@ -43,7 +43,7 @@ from companion.modes.base import ModeCommand
 from companion.modes.guided import STREAM as OFFBOARD, Setpoint
 from companion.modes.registry import MODES
 from companion.params import Param, ParamSet
-from companion.reports import ACCEPTED, CommandResult, Event, Severity
+from companion.reports import ACCEPTED, CommandResult, Event, LandedState, Severity
 
 # MAV_STATE values of HEARTBEAT system_status
 MAV_STATE_BOOT, MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY = 1, 3, 4, 5, 6
@@ -51,7 +51,7 @@ MAV_STATE_BOOT, MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL, MAV_STA
 _SHARED_PARAMS = (context.PARAMS + health.PARAMS + landing_detector.PARAMS + failsafe.PARAMS + fault_detector.PARAMS
                   + mission_items.PARAMS
                   + local_frame.PARAMS + contacts.PARAMS + target_estimate.PARAMS + level_calibration.PARAMS + armband.ARMBAND_PARAMS
-                  + gcs_allow.PARAMS
+                  + gcs_allow.PARAMS + flight_state.PARAMS
                   + [POSITION_LOOP_PARAM, PLANNER_LOOP_PARAM])
 
 
@@ -108,6 +108,8 @@ class Vehicle:
 
     @property
     def landed_state(self):
+        if self.manager.resume is not None:  # restarted, not yet told by the sensors whether it flies
+            return LandedState.UNDEFINED
         return self.manager.detector.landed_state
 
     @property
@@ -126,7 +128,7 @@ class Vehicle:
             return MAV_STATE_CRITICAL
         if self.armed:
             return MAV_STATE_ACTIVE
-        return MAV_STATE_BOOT if self.state is None else MAV_STATE_STANDBY
+        return MAV_STATE_BOOT if self.state is None or self.manager.resume is not None else MAV_STATE_STANDBY
 
     @property
     def t(self) -> float:

@@ -31,8 +31,10 @@ Connection strings use pymavlink's grammar: udpin:HOST:PORT, udpout:HOST:PORT, u
 tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyAMA0:921600 (default baud 115200); --bridge sitl takes
 tcp:, udpin: or udpout:; --armband takes udpin: (`quatstack armband --to udp:127.0.0.1:14650`
 sends to it); --peer takes udpout: (a `quatstack peers` router, e.g. --peer udpout:127.0.0.1:14600)
-or udpin: (docs/FLEETS.md "Peer link"). Parameters and the stored mission persist in --state-dir;
-every flight writes a .tlog there. The MAVLink interface: docs/mavlink.md.
+or udpin: (docs/FLEETS.md "Peer link"). Parameters, the stored mission and the flight state persist
+in --state-dir (0700, files 0600), and every flight writes a .tlog there: started again after a crash
+in the air, the companion re-arms and holds or continues the mission (docs/mavlink.md "Restart in the
+air"). The MAVLink interface: docs/mavlink.md.
 """
 
 
@@ -127,7 +129,8 @@ def run(args) -> int:
               f"lists them)", file=sys.stderr)
         return 2
     state_dir = Path(args.state_dir or Path.home() / ".local" / "state" / "quatstack" / f"sys{args.sysid}")
-    state_dir.mkdir(parents=True, exist_ok=True)
+    from companion.param_store import private_dir
+    private_dir(state_dir)  # 0700: parameters, mission, flight state and tlogs are the operator's only
     links = args.gcs or ["udpout:127.0.0.1:14550", f"udpout:127.0.0.1:{14540 + args.sysid - 1}"]
     try:
         origin = tuple(args.origin) if args.origin is not None else None

@@ -249,9 +249,9 @@ def cmd_up(args) -> int:
         radio = ", ".join(f"{key} {table[key]:g}" for key in ("loss", "delay", "jitter") if table.get(key)) or "no loss"
         print(f"  peer link: udp 127.0.0.1:{launch.peer_port}  (quatstack peers, {radio}; each companion "
               f"--peer udpout:127.0.0.1:{launch.peer_port})")
-    if launch.targets_port:
-        print(f"  ground targets: udp 127.0.0.1:{launch.targets_port}  (systems 200.., MANUAL_CONTROL to one drives it; "
-              f"MAVProxy --master=udpout:127.0.0.1:{launch.targets_port})")
+    targets = "; ground targets: systems 200.., MANUAL_CONTROL to one drives it" if launch.scenario.targets else ""
+    print(f"  simulator: udp 127.0.0.1:{launch.targets_port}  (SIM_* faults: system 250{targets}; "
+          f"MAVProxy --master=udpout:127.0.0.1:{launch.targets_port})")
     if args.key is not None:
         print(f"  signing: every companion's links with the key in {args.key} (quatstack gcs --key {args.key})")
     print(f"  logs: {launch.state_root} (sitl.log, companion-sysN.log{', peers.log' if launch.peers else ''})")
@@ -345,8 +345,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a fleet's peer router listens on UDP 127.0.0.1 here (default 14600; started for more "
                          "than one vehicle or a [peers] table; docs/FLEETS.md)")
     up.add_argument("--targets-port", type=int, default=14590,
-                    help="a scenario's ground targets speak MAVLink on UDP 127.0.0.1 here; a joystick's MANUAL_CONTROL "
-                         "to one drives it (default 14590)")
+                    help="the simulator's link for ground stations, on UDP 127.0.0.1 here (default 14590): its SIM_* "
+                         "fault parameters as system 250, and a scenario's ground targets, a joystick's "
+                         "MANUAL_CONTROL to one driving it")
     up.add_argument("--no-peers", action="store_true", help="no peer router, no --peer, even for a fleet")
     up.add_argument("--state-dir", default=None, help="parameters, missions, tlogs and logs per vehicle")
     up.add_argument("--key", default=None, metavar="FILE",

@@ -13,9 +13,10 @@ Fleets (more than one vehicle): a `quatstack peers` router on UDP 127.0.0.1:peer
 default; `quatstack up` asks for 14600) with the scenario's `[peers]` loss, delay and jitter
 (seeded by the scenario's seed), and every companion gets `--peer udpout:` to it and the table's
 rate as PEER_RATE (`peers=False`: no router; True: one even for a single vehicle).
-Ground targets: a scenario with `[[targets]]` gets them as MAVLink systems for ground stations on
-UDP 127.0.0.1:targets_port (free by default; `quatstack up` asks for 14590), where a joystick's
-MANUAL_CONTROL to a target's system id drives it (`quatstack sitl --targets-link`).
+The simulator's link for ground stations (`quatstack sitl --targets-link`), opened for every
+scenario on UDP 127.0.0.1:targets_port (free by default; `quatstack up` asks for 14590): the
+simulator's SIM_* fault parameters (system 250) and a scenario's `[[targets]]` as MAVLink systems,
+where a joystick's MANUAL_CONTROL to a target's system id drives it.
 With `key_file`, every companion signs its links with that key (`--key`; companion/signing.py).
 Children are started with this Python; stopping (or a crash of any child) stops them all, and
 they die with the launcher however it ends, kill -9 included (missions/parent_watch.py: start a
@@ -137,7 +138,7 @@ class Launch:
         self.peer_settings = dict(self.scenario.peers or {})  # [peers]: rate, loss, delay, jitter
         self.peers = n > 1 if peers is None else bool(peers)
         self.peer_port = (peer_port if peer_port else free_udp_port()) if self.peers else None
-        self.targets_port = (targets_port if targets_port else free_udp_port()) if self.scenario.targets else None
+        self.targets_port = targets_port if targets_port else free_udp_port()
         self.state_root = Path(state_root) if state_root else Path.home() / ".local" / "state" / "quatstack"
         self.truth_dir = Path(truth_dir) if truth_dir else None
         self.extra_links = list(extra_links)
@@ -182,7 +183,7 @@ class Launch:
         if self.peer_port:
             wanted.append((self.peer_port, "udp", "the peer router"))
         if self.targets_port:
-            wanted.append((self.targets_port, "udp", "the ground targets"))
+            wanted.append((self.targets_port, "udp", "the simulator's link for ground stations"))
         held = []
         for port, kind, what in wanted:
             holder = port_holder(port, kind)

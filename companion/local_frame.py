@@ -44,6 +44,7 @@ RELATIVE_FRAMES = {FRAME_GLOBAL_RELATIVE_ALT, FRAME_GLOBAL_RELATIVE_ALT_INT}
 
 ORIGIN_AUTO, ORIGIN_FIXED = 0, 1
 ORIGIN_PARAM_NAMES = ("NAV_ORIGIN_LAT", "NAV_ORIGIN_LON", "NAV_ORIGIN_ALT")
+ORIGIN_ALT_RANGE = (-1000.0, 10000.0)  # m AMSL: any origin, set by parameter or by message
 CONFIGURED = "NAV_ORIGIN_*"
 
 PARAMS = [
@@ -54,7 +55,8 @@ PARAMS = [
           max=900000000, integer=True),
     Param("NAV_ORIGIN_LON", 28261000, "degE7", "longitude of the local frame's origin", min=-1800000000,
           max=1800000000, integer=True),
-    Param("NAV_ORIGIN_ALT", 40.0, "m", "altitude (AMSL) of the local frame's origin", min=-1000.0, max=10000.0),
+    Param("NAV_ORIGIN_ALT", 40.0, "m", "altitude (AMSL) of the local frame's origin", min=ORIGIN_ALT_RANGE[0],
+          max=ORIGIN_ALT_RANGE[1]),
     Param("NAV_ORIGIN_EPH", 3.0, "m", "auto origin: largest horizontal accuracy (eph) of the GPS fix that "
           "places it, when the receiver reports one (PX4: EKF2_REQ_EPH)", min=0.1, max=100.0),
 ]
@@ -108,6 +110,9 @@ class LocalFrame:
         lat, lon, alt = (float(c) for c in origin)
         if not (all(math.isfinite(c) for c in (lat, lon, alt)) and -90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
             raise ValueError(f"origin {lat}, {lon}, {alt} is not a place")
+        low, high = ORIGIN_ALT_RANGE  # NAV_ORIGIN_ALT's: beyond it no MAVLink altitude (int32 mm) fits
+        if not low <= alt <= high:
+            raise ValueError(f"origin altitude {alt:g} m is outside {low:g}..{high:g} m AMSL")
         self._origin, self.source = (lat, lon, alt), source
         self.version += 1
 

@@ -717,8 +717,8 @@ class MavlinkServer:
         vn = vec_to_ned(s.v)
         hdg = int(round(math.degrees(-heading(s.q)) * 100.0)) % 36000
         return M.MAVLink_global_position_int_message(
-            self._time_boot_ms(), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
-            int(round((s.p[2] - home_z) * 1000.0)), *(_i16(c * 100.0) for c in vn), hdg)
+            self._time_boot_ms(), _e7(lat), _e7(lon), _mm(alt), _mm(s.p[2] - home_z), *(_i16(c * 100.0) for c in vn),
+            hdg)
 
     def _home_position(self):
         v = self.vehicle
@@ -726,8 +726,7 @@ class MavlinkServer:
             return None
         lat, lon, alt = v.local_to_global(v.home)
         x, y, z = vec_to_ned(v.home)
-        return M.MAVLink_home_position_message(int(round(lat * 1e7)), int(round(lon * 1e7)),
-                                               int(round(alt * 1000.0)), x, y, z, [1.0, 0.0, 0.0, 0.0],
+        return M.MAVLink_home_position_message(_e7(lat), _e7(lon), _mm(alt), x, y, z, [1.0, 0.0, 0.0, 0.0],
                                                0.0, 0.0, 0.0, int(v.t * 1e6))
 
     def _gps_global_origin(self):
@@ -735,8 +734,7 @@ class MavlinkServer:
         if not v.frame.known:
             return None
         lat, lon, alt = v.origin
-        return M.MAVLink_gps_global_origin_message(int(round(lat * 1e7)), int(round(lon * 1e7)),
-                                                   int(round(alt * 1000.0)), int(v.t * 1e6))
+        return M.MAVLink_gps_global_origin_message(_e7(lat), _e7(lon), _mm(alt), int(v.t * 1e6))
 
     def _send_frame_news(self) -> None:
         """GPS_GLOBAL_ORIGIN and HOME_POSITION to every link when either changes (as PX4 sends them)."""
@@ -759,8 +757,7 @@ class MavlinkServer:
         speed = math.hypot(vn[0], vn[1])
         cog = int(round(math.degrees(math.atan2(vn[1], vn[0])) * 100.0)) % 36000 if speed > 0.2 else UINT16_MAX
         return M.MAVLink_gps_raw_int_message(
-            int(v.health.gps_time * 1e6), int(getattr(g, "fix_type", 3)), int(round(g.lat * 1e7)),
-            int(round(g.lon * 1e7)), int(round(g.alt * 1000.0)), _u16(g.eph * 100.0), _u16(g.epv * 100.0),
+            int(v.health.gps_time * 1e6), int(getattr(g, "fix_type", 3)), _e7(g.lat), _e7(g.lon), _mm(g.alt), _u16(g.eph * 100.0), _u16(g.epv * 100.0),
             _u16(speed * 100.0), cog, int(getattr(g, "satellites", 10)))
 
     def _mission_current(self):
@@ -1399,6 +1396,19 @@ def _i16(x: float) -> int:
 
 def _u16(x: float) -> int:
     return int(max(0, min(65534, round(x))))
+
+
+def _i32(x: float) -> int:
+    """An int32 field, clamped: a vehicle far from its origin must not stop all telemetry."""
+    return int(max(-INT32_MAX - 1, min(INT32_MAX, round(x))))
+
+
+def _e7(degrees: float) -> int:
+    return _i32(degrees * 1e7)
+
+
+def _mm(metres: float) -> int:
+    return _i32(metres * 1000.0)
 
 
 _BUILDERS = {

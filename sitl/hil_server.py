@@ -1021,7 +1021,14 @@ class HilServer:
 
     def _on_command(self, link: _Link, frame, command: int, p1: float, p2: float) -> None:
         result = MAV_RESULT_UNSUPPORTED
-        if command == MAV_CMD_SET_MESSAGE_INTERVAL:
+        if command in (MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_REQUEST_MESSAGE) and not (
+                math.isfinite(p1) and (math.isfinite(p2) or command == MAV_CMD_REQUEST_MESSAGE)):
+            # NaN / inf where a message id or an interval belongs: refused (int() of it would raise,
+            # and asyncio closes a connection whose protocol raised: the stack would lose its vehicle)
+            result = MAV_RESULT_DENIED
+            log.warning("vehicle %d: command %d with a non-finite message id or interval (%r, %r) denied",
+                        link.index, command, p1, p2)
+        elif command == MAV_CMD_SET_MESSAGE_INTERVAL:
             if int(p1) == codec.HIL_STATE_QUATERNION.id:
                 if p2 < 0:
                     link.state_interval_us = None

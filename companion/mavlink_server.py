@@ -16,7 +16,8 @@ MISSION_ITEM_REACHED and MISSION_CURRENT.  The mode tables come from the modes' 
 ground-maintenance commands (parameter storage, restart, calibration, motor test, termination) are
 companion/maintenance_commands.py's, the vehicle's identity (AUTOPILOT_VERSION ids, uid) is
 companion/identity.py's.  A handler that raises is logged, kept in `handler_errors` and told in an
-ERROR STATUSTEXT.  docs/mavlink.md documents the whole interface.
+ERROR STATUSTEXT.  Input ignored (bytes that are not MAVLink, bad CRCs, refused values, denied
+commands) is counted per reason in `rejections` and summed up in one log line at most every 10 s.  docs/mavlink.md documents the whole interface.
 
 Links (pymavlink's mavutil grammar, vocabulary/connections.py): udpin:HOST:PORT (listen; answers
 whoever spoke, port 0 picks a free one: see `addresses`), udpout:HOST:PORT (send to a listening GCS,
@@ -59,6 +60,7 @@ from companion.mission_items import (  # noqa: E402
     MISSION_ACCEPTED, MISSION_DENIED, MISSION_ERROR, MISSION_INVALID_SEQUENCE, MISSION_NO_SPACE,
     MISSION_OPERATION_CANCELLED, MISSION_UNSUPPORTED, MissionError, MissionItem, check_item, check_mission,
     item_from_float)
+from companion.rejections import Rejections, frame_reason  # noqa: E402
 from companion.reports import (  # noqa: E402
     RESULT_ACCEPTED, RESULT_DENIED, RESULT_FAILED, RESULT_UNSUPPORTED, CommandResult, Severity)
 from companion.quat import euler_zyx, heading  # noqa: E402
@@ -317,11 +319,13 @@ class Link:
         peer.last_heard = now
         try:
             msgs = peer.parser.parse_buffer(data) or []
-        except mavlink.MAVError:
+        except mavlink.MAVError as exc:
+            self.server.rejections.count(frame_reason(str(exc)))
             peer.parser = _Peer(key, self.server.sysid, self.server.compid).parser
             return
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
+                self.server.rejections.count(frame_reason(msg.reason))
                 continue
             self.server.handle(self, peer, msg)
 
@@ -443,6 +447,7 @@ class MavlinkServer:
         self.boot_wall = time.time()
         self.warnings: list[str] = []
         self.received_count = 0
+        self.rejections = Rejections()  # input ignored, by reason (companion/rejections.py): logged every 10 s
         # every exception a handler or the tick raised, as "WHAT: ExcType: text" (tests fail on any)
         self.handler_errors: list[str] = []
         self._uid, self._uid2 = identity.vehicle_uid(sysid)
@@ -534,6 +539,9 @@ class MavlinkServer:
                         self.send(one, link)
                     # keep the rate when a tick comes late; resynchronise when far behind
                     link.next_due[mid] = due + interval if now - due < interval else now + interval
+        ignored = self.rejections.news(now)
+        if ignored is not None:
+            log.warning("%s", ignored)
         if self.tlog is not None and now - self._last_flush > 1.0:
             self.tlog.flush()
             self._last_flush = now
@@ -598,6 +606,7 @@ class MavlinkServer:
             self.broadcast(M.MAVLink_statustext_message(int(severity), chunk, self._statustext_id, i))
 
     def _warn_once(self, key: str, text: str, every: float = 5.0) -> None:
+        self.rejections.count(text)
         now = self.now()
         if now - self._warned.get(key, -1e9) >= every:
             self._warned[key] = now
@@ -1014,6 +1023,7 @@ class MavlinkServer:
         return CommandResult(RESULT_ACCEPTED, "")
 
     def _deny(self, text: str) -> CommandResult:
+        self.rejections.count(text)
         self.statustext(text, Severity.WARNING)
         return CommandResult(RESULT_DENIED, text)
 
@@ -1155,6 +1165,7 @@ class MavlinkServer:
         try:
             self.params.set(name, value)
         except (ParamError, ValueError) as exc:
+            self.rejections.count("PARAM_SET values refused")
             self._param_error(link, peer, msg, name, self.params.index(name), M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)
             self.statustext(f"Parameter not set: {exc}", Severity.ERROR)
         self._param_value(name)  # the value now held, to every link
@@ -1277,6 +1288,7 @@ class MavlinkServer:
         self._send_events()
 
     def _reject_upload(self, up: _Upload, exc: MissionError) -> None:
+        self.rejections.count("mission uploads rejected")
         self._upload = None
         self.statustext(f"Mission rejected: {exc}", Severity.ERROR)
         self._mission_ack(up.link, up.peer, up.target, exc.code)

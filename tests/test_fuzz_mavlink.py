@@ -27,6 +27,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from companion import mavlink_server  # noqa: E402
+from companion.rejections import Rejections  # noqa: E402
 from fuzz_frames import (FUZZ_COMPID, FUZZ_SYSID, MESSAGES, field_values, for_us, frame, frame_v1,  # noqa: E402
                          payload_from_fields, payload_size)
 from missions.launcher import free_udp_port  # noqa: E402
@@ -319,3 +320,35 @@ def test_mission_transfers_from_two_ground_stations_store_only_whole_missions(cl
         assert new_errors(h, before) == []
     finally:
         second.close()
+
+
+def test_ignored_input_is_counted_per_reason(chaos):
+    h, client = chaos
+    before = dict(h.server.rejections.counts)
+    good = frame(mavlink.MAVLINK_MSG_ID_HEARTBEAT, bytes(9))
+    for i in range(20):
+        client.send(b"hello, not MAVLink %d" % i)
+        client.send(good[:-1] + bytes([good[-1] ^ 0xFF]))  # the CRC broken
+    assert client.alive()
+    client.send_msg(mavlink.MAVLink_param_set_message(1, 1, b"MIS_TAKEOFF_ALT", math.nan, 9))
+    assert client.wait(lambda m: m.get_type() == "PARAM_ERROR" and m.param_id == "MIS_TAKEOFF_ALT")
+    client.wait(lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == "MIS_TAKEOFF_ALT")
+    told = "".join(m.text for m in client.seen if m.get_type() == "STATUSTEXT")
+    assert "Parameter not set: MIS_TAKEOFF_ALT: expected a finite number, got nan" in told, told
+    after = h.server.rejections.counts
+    assert after["bytes that are not MAVLink"] - before.get("bytes that are not MAVLink", 0) >= 20
+    assert after["frames with a bad CRC"] - before.get("frames with a bad CRC", 0) >= 20
+    assert after["PARAM_SET values refused"] - before.get("PARAM_SET values refused", 0) == 1
+
+
+def test_rejections_are_told_in_one_line_at_most_every_period():
+    r = Rejections(every=10.0)
+    assert r.news(0.0) is None
+    r.count("frames with a bad CRC", 1200)
+    r.count("bytes that are not MAVLink", 34)
+    assert r.news(1.0) == "ignored since start: 1200 frames with a bad CRC, 34 bytes that are not MAVLink"
+    r.count("frames with a bad CRC", 5)
+    assert r.news(5.0) is None  # too soon
+    assert r.news(11.0) == "ignored since the last 10 s: 5 frames with a bad CRC"
+    assert r.news(30.0) is None  # nothing new
+    assert r.total == 1239

@@ -72,7 +72,13 @@ def sample_to_record(s: ArmbandSample) -> dict:
 
 
 def _is_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    """A finite JSON number; an integer too large for a float (JSON allows any) is not one."""
+    if not isinstance(x, (int, float)) or isinstance(x, bool):
+        return False
+    try:
+        return math.isfinite(x)
+    except OverflowError:
+        return False
 
 
 def _vector(record: dict, name: str, n: int):
@@ -130,6 +136,8 @@ def decode_datagram(data: bytes) -> ArmbandSample:
         record = json.loads(data.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(f"not a JSON record: {exc}") from None
+    except RecursionError:  # "[[[[...": deeper than the parser goes
+        raise ValueError("not a JSON record: nested too deep") from None
     return sample_from_record(record)
 
 

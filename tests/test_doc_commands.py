@@ -187,6 +187,7 @@ BENCH = {
     ".venv/bin/python bench/tracking.py --hopf": "--hopf --duration 3 --doc {tmp}/TRACKING.md --figures {tmp}/figures",
     ".venv/bin/python bench/tracking.py --orbit":
         "--orbit --duration 5 --workers 1 --doc {tmp}/TRACKING.md --figures {tmp}/figures",
+    ".venv/bin/python bench/fuzz.py": "--packets 2000 --pool 300 --seconds-before 1",
 }
 # what each benchmark's table starts with (its header line; one of them, for a script of several tables)
 BENCH_TABLE = {
@@ -196,7 +197,7 @@ BENCH_TABLE = {
     "latency.py": "p50 us", "realtime_jitter.py": "jit p99 us", "toss_feasibility.py": "feasible fraction",
     "toss_campaign.py": "tables:", "campaign.py": "trials/s (runs)", "gestures.py": "session: reference pitch",
     "fleets.py": "| method | converged", "tracking.py": ("| scenario | radius", "| scenario | drones"),
-    "pirouette.py": "lost max m", "formation_scenarios.py": "| scenario | agents",
+    "pirouette.py": "lost max m", "formation_scenarios.py": "| scenario | agents", "fuzz.py": "| flooded |",
 }
 
 # Commands that run to their end, as written, in the scratch directory (test_finishing_commands).

@@ -201,12 +201,13 @@ class Scenario(sitl_scenario.WorldSpec):
 def _trajectory(data: dict | None, source: str, key: str) -> dict:
     data = dict(data or {"kind": "hover"})
     kind = data.get("kind")
-    if kind not in TRAJECTORY_SCHEMAS:
+    known = isinstance(kind, str) and kind in TRAJECTORY_SCHEMAS  # a list or table cannot even be looked up
+    if not known:
         every_key = {k: spec for schema in TRAJECTORY_SCHEMAS.values() for k, spec in schema.items()}
         check_known_keys(data, every_key, source, key + ".")  # a typo (`knd`) is named as such
     if "kind" not in data:
         raise ConfigError(f"{source}: {key}.kind: is required, one of {', '.join(map(repr, TRAJECTORY_SCHEMAS))}")
-    if kind not in TRAJECTORY_SCHEMAS:
+    if not known:
         raise ConfigError(f"{source}: {key}.kind: {kind!r} is not one of "
                           f"{', '.join(map(repr, TRAJECTORY_SCHEMAS))}")
     spec = parse(data, TRAJECTORY_SCHEMAS[kind], source, key + ".")

@@ -112,3 +112,15 @@ def test_a_damaged_airframe_loads_or_says_why_in_one_line(name, tmp_path):
         assert path.read_text() == text
 
     one()
+
+
+@pytest.mark.parametrize("kind", ["[]", "{}", "[1, 2]", "1", "true"])
+def test_a_trajectory_kind_that_is_not_a_name(kind, tmp_path, capsys):
+    """Found by the campaign above: `kind = []` raised TypeError (a list cannot be looked up)."""
+    path = tmp_path / "bad_kind.toml"
+    path.write_text(f'name = "x"\nduration = 1.0\n[[vehicles]]\nairframe = "thesis_quad"\n'
+                    f'[vehicles.trajectory]\nkind = {kind}\n')
+    with pytest.raises(ConfigError, match=r"vehicles\[0\]\.trajectory\.kind: .* is not one of") as caught:
+        load_scenario(path)
+    _one_line_naming(caught.value, path)
+    _cli_refuses(path, capsys)

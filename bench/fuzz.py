@@ -14,12 +14,12 @@ can into, in turn:
 - armband: the companion's armband socket (UDP; garbage and JSON-looking bytes);
 - targets: the simulator's ground-targets link (UDP);
 - hil: the simulator's HIL link, as vehicle 2's flight stack (TCP; the same bytes as a stream).
-Per target: packets sent and rate, what the receiver counted (companion: frames handled, armband:
-datagrams seen; the kernel drops what a receiver cannot read in time), crashes (the simulator
+Per target: packets sent and rate, what the receiver counted (companion: frames handled plus input
+ignored with a reason, armband: datagrams seen; the kernel drops what a receiver cannot read in time), crashes (the simulator
 exited, a companion handler raised, the event loop logged an exception: 0 expected) and hangs (no
 answer within 5 s after the flood: a PARAM_REQUEST_READ on the GCS link, a COMMAND_ACK on the HIL
-link, a target report on the targets link), and the companion's loop jitter |tick interval - 4 ms|
-p50 / p99 during the flood against the same before it.  The machine has 2 cores shared with other
+link, a target report on the targets link), and the companion's loop rate (ticks / s) and jitter
+|tick interval - 4 ms| p50 / p99 while the flooder sends, against the same before it.  The machine has 2 cores shared with other
 work and the flooder takes one of them: read the jitter figures with that in mind.
 """
 
@@ -92,6 +92,7 @@ def flood(kind: str, address, packets: int, pool_size: int, seed: int, done) -> 
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.connect(address)
         send = sock.send
+    done.put("sending")  # the pool is built: the measured window starts here
     t0 = time.perf_counter()
     sent = 0
     for i in range(packets):
@@ -154,7 +155,10 @@ class Bench:
         flight = asyncio.ensure_future(process.fly(on_tick=on_tick))
         try:
             await asyncio.sleep(3.0)  # take off
-            rows = [self.window("before the flood", await self.timed(self.args.seconds_before))]
+            t0 = time.perf_counter()
+            span = await self.timed(self.args.seconds_before)
+            rows = [self.window("before the flood", span,
+                                {"loop_hz": (span[1] - span[0]) / (time.perf_counter() - t0)})]
             for kind in self.args.targets:
                 rows.append(await self.flood(kind))
         finally:
@@ -182,22 +186,24 @@ class Bench:
         server, armband = self.process.server, self.process.armband
         address = {"gcs": ("127.0.0.1", self.gcs_port), "armband": armband.address,
                    "targets": ("127.0.0.1", self.targets_port), "hil": self.hil_address}[kind]
-        counted0 = {"gcs": server.received_count, "armband": armband.received}.get(kind, 0)
+        counted0 = {"gcs": server.received_count + server.rejections.total, "armband": armband.received}.get(kind, 0)
         done = multiprocessing.Queue()
         sender = multiprocessing.Process(target=flood, args=(kind, address, self.args.packets, self.args.pool,
                                                             TARGETS.index(kind) + 1, done), daemon=True)
-        k0 = len(self.wall)
         sender.start()
         loop = asyncio.get_running_loop()
+        await loop.run_in_executor(None, done.get)  # "sending"
+        k0, t0 = len(self.wall), time.perf_counter()
         while sender.is_alive() and done.empty():
-            await asyncio.sleep(0.2)
+            await asyncio.sleep(0.05)
         sent, seconds = await loop.run_in_executor(None, done.get)
-        k1 = len(self.wall)
+        k1, t1 = len(self.wall), time.perf_counter()
         answered = await self.answers(kind)
         sender.join(5.0)
-        counted = {"gcs": self.process.server.received_count, "armband": armband.received}.get(kind)
+        server = self.process.server
+        counted = {"gcs": server.received_count + server.rejections.total, "armband": armband.received}.get(kind)
         crashes = (self.sitl.poll() is not None) + len(self.process.handler_errors) + len(self.loop_errors)
-        return self.window(kind, (k0, k1), {"sent": sent, "rate": sent / seconds if seconds else 0.0,
+        return self.window(kind, (k0, k1), {"loop_hz": (k1 - k0) / (t1 - t0), "sent": sent, "rate": sent / seconds if seconds else 0.0,
                                             "counted": None if counted is None else counted - counted0,
                                             "crashes": crashes, "hangs": 0 if answered else 1})
 
@@ -265,12 +271,14 @@ def _heard(sock, match, send, timeout: float = 5.0) -> bool:
 
 
 def table(rows: list[dict]) -> str:
-    head = "| flooded | packets sent | rate /s | counted by the receiver | crashes | hangs | loop ticks | jitter p50 µs | jitter p99 µs |"
-    out = [head, "|" + "---|" * 9]
+    head = ("| flooded | packets sent | rate /s | counted by the receiver | crashes | hangs | loop ticks | loop Hz "
+            "| jitter p50 µs | jitter p99 µs |")
+    out = [head, "|" + "---|" * 10]
     for r in rows:
         cells = [r["target"], f"{r['sent']:,}" if "sent" in r else "-", f"{r['rate']:,.0f}" if "rate" in r else "-",
                  "-" if r.get("counted") is None else f"{r['counted']:,}", str(r.get("crashes", "-")),
-                 str(r.get("hangs", "-")), str(r["ticks"]), f"{r['jit_p50']:.0f}", f"{r['jit_p99']:.0f}"]
+                 str(r.get("hangs", "-")), str(r["ticks"]), f"{r['loop_hz']:.0f}", f"{r['jit_p50']:.0f}",
+                 f"{r['jit_p99']:.0f}"]
         out.append("| " + " | ".join(cells) + " |")
     return "\n".join(out)
 

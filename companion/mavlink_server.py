@@ -605,8 +605,10 @@ class MavlinkServer:
         for i, chunk in enumerate(chunks[:256]):
             self.broadcast(M.MAVLink_statustext_message(int(severity), chunk, self._statustext_id, i))
 
-    def _warn_once(self, key: str, text: str, every: float = 5.0) -> None:
-        self.rejections.count(text)
+    def _warn_once(self, key: str, text: str, every: float = 5.0, kind: str | None = None) -> None:
+        """A WARNING STATUSTEXT at most every `every` s per key; counted under `kind` (default: the
+        text) in `rejections`, so that a text with a value in it does not make a reason per value."""
+        self.rejections.count(kind or text)
         now = self.now()
         if now - self._warned.get(key, -1e9) >= every:
             self._warned[key] = now
@@ -1043,7 +1045,8 @@ class MavlinkServer:
         frame = msg.coordinate_frame
         if frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED):
             self._warn_once("posframe", f"SET_POSITION_TARGET_LOCAL_NED: frame {frame} not supported "
-                                        "(use LOCAL_NED or BODY_NED)")
+                                        "(use LOCAL_NED or BODY_NED)",
+                            kind="SET_POSITION_TARGET_LOCAL_NED in a frame not supported")
             return
         p = None if mask & 0b111 else vec_from_ned((msg.x, msg.y, msg.z))
         v = None if mask & 0b111000 else vec_from_ned((msg.vx, msg.vy, msg.vz))
@@ -1152,7 +1155,9 @@ class MavlinkServer:
         name = _param_name(msg.param_id)
         if name not in self.params:
             self._param_error(link, peer, msg, name, -1, M.MAV_PARAM_ERROR_DOES_NOT_EXIST)
-            self._warn_once("param:" + name, f"PARAM_SET: unknown parameter {name}", every=1.0)
+            # one key for every unknown name: a key per name would grow without bound under a flood
+            self._warn_once("param:unknown", f"PARAM_SET: unknown parameter {name}", every=1.0,
+                            kind="PARAM_SET of an unknown parameter")
             return
         refused = self.vehicle.param_change_refused(name)
         if refused:

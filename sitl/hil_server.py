@@ -122,6 +122,7 @@ TARGET_SYSID_BASE = TARGET_SYSID  # ground target j speaks as system 200 + j (si
 GPS_SATELLITES = 10
 STANDARD_GRAVITY = 9.80665  # for mG
 MAX_WRITE_BUFFER = 4 << 20  # bytes queued for a stack that does not read before we stop writing
+RX_SLICE = 4096  # bytes parsed before the event loop runs again (a stack's tick sends about 100)
 DEFAULT_ORIGIN = (49.4179, 2.8261, 40.0)  # sitl/sensors.py's GPS default
 
 TRUTH_COLUMNS = ("t", "p_x", "p_y", "p_z", "v_x", "v_y", "v_z", "q_w", "q_x", "q_y", "q_z",
@@ -298,6 +299,8 @@ class _Link(asyncio.Protocol):
         self.peer = None
         self.stat_sent_ns = 0  # stats: perf_counter_ns at the write of an unanswered HIL_SENSOR; 0: none
         self.stat_rx_ns = 0  # stats: perf_counter_ns at the arrival of the bytes being parsed
+        self.backlog = b""  # bytes received and not parsed yet (a flood; see _drain)
+        self.draining = False  # reading paused while the backlog is parsed
 
     # asyncio.Protocol
     def connection_made(self, transport) -> None:
@@ -308,9 +311,35 @@ class _Link(asyncio.Protocol):
     def data_received(self, data: bytes) -> None:
         if self.server._stats:
             self.stat_rx_ns = time.perf_counter_ns()
+        if self.backlog or len(data) > RX_SLICE:  # a flood: parsed in slices, the loop served between
+            self.backlog += data
+            if not self.draining:
+                self._drain()
+            return
         on_frame = self.server._on_frame
         for frame in self.parser.feed(data):
             on_frame(self, frame)
+
+    def _drain(self) -> None:
+        """Parse RX_SLICE bytes of the backlog, then let the event loop run (the other vehicles' links,
+        the tick's timer) before the next slice; the socket is not read meanwhile, so a stack that
+        writes faster than it can be parsed is slowed by TCP's own flow control, not the simulator."""
+        if self.closed:
+            self.backlog = b""
+            return
+        chunk, self.backlog = self.backlog[:RX_SLICE], self.backlog[RX_SLICE:]
+        on_frame = self.server._on_frame
+        for frame in self.parser.feed(chunk):
+            on_frame(self, frame)
+        if self.backlog:
+            if not self.draining:
+                self.draining = True
+                self.transport.pause_reading()
+            asyncio.get_running_loop().call_soon(self._drain)
+        elif self.draining:
+            self.draining = False
+            if not self.closed:
+                self.transport.resume_reading()
 
     def connection_lost(self, exc) -> None:
         self.closed = True

@@ -16,7 +16,8 @@ MISSION_ITEM_REACHED and MISSION_CURRENT.  The mode tables come from the modes' 
 ground-maintenance commands (parameter storage, restart, calibration, motor test, termination) are
 companion/maintenance_commands.py's, the vehicle's identity (AUTOPILOT_VERSION ids, uid) is
 companion/identity.py's.  A handler that raises is logged, kept in `handler_errors` and told in an
-ERROR STATUSTEXT.  docs/mavlink.md documents the whole interface.
+ERROR STATUSTEXT.  Input ignored (bytes that are not MAVLink, bad CRCs, refused values, denied
+commands) is counted per reason in `rejections` and summed up in one log line at most every 10 s.  docs/mavlink.md documents the whole interface.
 
 Links (pymavlink's mavutil grammar, vocabulary/connections.py): udpin:HOST:PORT (listen; answers
 whoever spoke, port 0 picks a free one: see `addresses`), udpout:HOST:PORT (send to a listening GCS,
@@ -65,6 +66,7 @@ from companion.mission_items import (  # noqa: E402
     MISSION_ACCEPTED, MISSION_DENIED, MISSION_ERROR, MISSION_INVALID_SEQUENCE, MISSION_NO_SPACE,
     MISSION_OPERATION_CANCELLED, MISSION_UNSUPPORTED, MissionError, MissionItem, check_item, check_mission,
     item_from_float)
+from companion.rejections import Rejections, frame_reason  # noqa: E402
 from companion.reports import (  # noqa: E402
     RESULT_ACCEPTED, RESULT_DENIED, RESULT_FAILED, RESULT_UNSUPPORTED, CommandResult, Severity)
 from companion.quat import euler_zyx, heading  # noqa: E402
@@ -324,13 +326,15 @@ class Link:
         peer.last_heard = now
         try:
             msgs = peer.parser.parse_buffer(data) or []
-        except mavlink.MAVError:
+        except mavlink.MAVError as exc:
+            self.server.rejections.count(frame_reason(str(exc)))
             peer.parser = _Peer(key, self.server).parser
             return
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 if msg.reason == "Invalid signature":
                     self.server.signing_refused(peer, msg)
+                self.server.rejections.count(frame_reason(msg.reason))
                 continue
             self.server.handle(self, peer, msg)
 
@@ -466,6 +470,7 @@ class MavlinkServer:
         self.boot_wall = time.time()
         self.warnings: list[str] = []
         self.received_count = 0
+        self.rejections = Rejections()  # input ignored, by reason (companion/rejections.py): logged every 10 s
         # every exception a handler or the tick raised, as "WHAT: ExcType: text" (tests fail on any)
         self.handler_errors: list[str] = []
         self._uid, self._uid2 = identity.vehicle_uid(sysid)
@@ -561,6 +566,9 @@ class MavlinkServer:
                         self.send(one, link)
                     # keep the rate when a tick comes late; resynchronise when far behind
                     link.next_due[mid] = due + interval if now - due < interval else now + interval
+        ignored = self.rejections.news(now)
+        if ignored is not None:
+            log.warning("%s", ignored)
         if self.tlog is not None and now - self._last_flush > 1.0:
             self.tlog.flush()
             self._last_flush = now
@@ -624,7 +632,10 @@ class MavlinkServer:
         for i, chunk in enumerate(chunks[:256]):
             self.broadcast(M.MAVLink_statustext_message(int(severity), chunk, self._statustext_id, i))
 
-    def _warn_once(self, key: str, text: str, every: float = 5.0) -> None:
+    def _warn_once(self, key: str, text: str, every: float = 5.0, kind: str | None = None) -> None:
+        """A WARNING STATUSTEXT at most every `every` s per key; counted under `kind` (default: the
+        text) in `rejections`, so that a text with a value in it does not make a reason per value."""
+        self.rejections.count(kind or text)
         now = self.now()
         if now - self._warned.get(key, -1e9) >= every:
             self._warned[key] = now
@@ -744,8 +755,8 @@ class MavlinkServer:
         vn = vec_to_ned(s.v)
         hdg = int(round(math.degrees(-heading(s.q)) * 100.0)) % 36000
         return M.MAVLink_global_position_int_message(
-            self._time_boot_ms(), int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
-            int(round((s.p[2] - home_z) * 1000.0)), *(_i16(c * 100.0) for c in vn), hdg)
+            self._time_boot_ms(), _e7(lat), _e7(lon), _mm(alt), _mm(s.p[2] - home_z), *(_i16(c * 100.0) for c in vn),
+            hdg)
 
     def _home_position(self):
         v = self.vehicle
@@ -753,8 +764,7 @@ class MavlinkServer:
             return None
         lat, lon, alt = v.local_to_global(v.home)
         x, y, z = vec_to_ned(v.home)
-        return M.MAVLink_home_position_message(int(round(lat * 1e7)), int(round(lon * 1e7)),
-                                               int(round(alt * 1000.0)), x, y, z, [1.0, 0.0, 0.0, 0.0],
+        return M.MAVLink_home_position_message(_e7(lat), _e7(lon), _mm(alt), x, y, z, [1.0, 0.0, 0.0, 0.0],
                                                0.0, 0.0, 0.0, int(v.t * 1e6))
 
     def _gps_global_origin(self):
@@ -762,8 +772,7 @@ class MavlinkServer:
         if not v.frame.known:
             return None
         lat, lon, alt = v.origin
-        return M.MAVLink_gps_global_origin_message(int(round(lat * 1e7)), int(round(lon * 1e7)),
-                                                   int(round(alt * 1000.0)), int(v.t * 1e6))
+        return M.MAVLink_gps_global_origin_message(_e7(lat), _e7(lon), _mm(alt), int(v.t * 1e6))
 
     def _send_frame_news(self) -> None:
         """GPS_GLOBAL_ORIGIN and HOME_POSITION to every link when either changes (as PX4 sends them)."""
@@ -786,8 +795,7 @@ class MavlinkServer:
         speed = math.hypot(vn[0], vn[1])
         cog = int(round(math.degrees(math.atan2(vn[1], vn[0])) * 100.0)) % 36000 if speed > 0.2 else UINT16_MAX
         return M.MAVLink_gps_raw_int_message(
-            int(v.health.gps_time * 1e6), int(getattr(g, "fix_type", 3)), int(round(g.lat * 1e7)),
-            int(round(g.lon * 1e7)), int(round(g.alt * 1000.0)), _u16(g.eph * 100.0), _u16(g.epv * 100.0),
+            int(v.health.gps_time * 1e6), int(getattr(g, "fix_type", 3)), _e7(g.lat), _e7(g.lon), _mm(g.alt), _u16(g.eph * 100.0), _u16(g.epv * 100.0),
             _u16(speed * 100.0), cog, int(getattr(g, "satellites", 10)))
 
     def _mission_current(self):
@@ -1083,6 +1091,7 @@ class MavlinkServer:
         return CommandResult(RESULT_ACCEPTED, "")
 
     def _deny(self, text: str) -> CommandResult:
+        self.rejections.count(text)
         self.statustext(text, Severity.WARNING)
         return CommandResult(RESULT_DENIED, text)
 
@@ -1102,7 +1111,8 @@ class MavlinkServer:
         frame = msg.coordinate_frame
         if frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED):
             self._warn_once("posframe", f"SET_POSITION_TARGET_LOCAL_NED: frame {frame} not supported "
-                                        "(use LOCAL_NED or BODY_NED)")
+                                        "(use LOCAL_NED or BODY_NED)",
+                            kind="SET_POSITION_TARGET_LOCAL_NED in a frame not supported")
             return
         p = None if mask & 0b111 else vec_from_ned((msg.x, msg.y, msg.z))
         v = None if mask & 0b111000 else vec_from_ned((msg.vx, msg.vy, msg.vz))
@@ -1209,7 +1219,9 @@ class MavlinkServer:
         name = _param_name(msg.param_id)
         if name not in self.params:
             self._param_error(link, peer, msg, name, -1, M.MAV_PARAM_ERROR_DOES_NOT_EXIST)
-            self._warn_once("param:" + name, f"PARAM_SET: unknown parameter {name}", every=1.0)
+            # one key for every unknown name: a key per name would grow without bound under a flood
+            self._warn_once("param:unknown", f"PARAM_SET: unknown parameter {name}", every=1.0,
+                            kind="PARAM_SET of an unknown parameter")
             return
         refused = self.vehicle.param_change_refused(name)
         if refused:
@@ -1222,6 +1234,7 @@ class MavlinkServer:
         try:
             self.params.set(name, value)
         except (ParamError, ValueError) as exc:
+            self.rejections.count("PARAM_SET values refused")
             self._param_error(link, peer, msg, name, self.params.index(name), M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)
             self.statustext(f"Parameter not set: {exc}", Severity.ERROR)
         self._param_value(name)  # the value now held, to every link
@@ -1344,6 +1357,7 @@ class MavlinkServer:
         self._send_events()
 
     def _reject_upload(self, up: _Upload, exc: MissionError) -> None:
+        self.rejections.count("mission uploads rejected")
         self._upload = None
         self.statustext(f"Mission rejected: {exc}", Severity.ERROR)
         self._mission_ack(up.link, up.peer, up.target, exc.code)
@@ -1463,6 +1477,19 @@ def _i16(x: float) -> int:
 
 def _u16(x: float) -> int:
     return int(max(0, min(65534, round(x))))
+
+
+def _i32(x: float) -> int:
+    """An int32 field, clamped: a vehicle far from its origin must not stop all telemetry."""
+    return int(max(-INT32_MAX - 1, min(INT32_MAX, round(x))))
+
+
+def _e7(degrees: float) -> int:
+    return _i32(degrees * 1e7)
+
+
+def _mm(metres: float) -> int:
+    return _i32(metres * 1000.0)
 
 
 _BUILDERS = {

@@ -194,6 +194,7 @@ BENCH = {
     # 2 vehicles, the three ground stations, ~25 s; exits 1 when one of its checks fails
     ".venv/bin/python bench/soak.py --minutes 30 --vehicles 10":
         "--vehicles 2 --minutes 0.15 --sample 3 --mission-every 2 --climb 2",
+    ".venv/bin/python bench/fuzz.py": "--packets 2000 --pool 300 --seconds-before 1",
 }
 # what each benchmark's table starts with (its header line; one of them, for a script of several tables)
 BENCH_TABLE = {
@@ -205,6 +206,7 @@ BENCH_TABLE = {
     "fleets.py": "| method | converged", "tracking.py": ("| scenario | radius", "| scenario | drones"),
     "pirouette.py": "lost max m", "formation_scenarios.py": "| scenario | agents",
     "signing.py": "| attacker's form", "soak.py": "| minute | load", "restart.py": "| kind | trials | failures",
+    "fuzz.py": "| flooded |",
 }
 
 # Commands that run to their end, as written, in the scratch directory (test_finishing_commands).
@@ -213,6 +215,10 @@ FINISHING = {"quatstack run", "quatstack scenarios", "quatstack airframes", "qua
 
 # Commands (and blocks) that another test runs, more thoroughly than a rerun here would.
 ELSEWHERE = {
+    ".venv/bin/python -m pytest tests/test_fuzz_mavlink.py tests/test_fuzz_sitl.py tests/test_fuzz_armband.py "
+    "tests/test_fuzz_files.py -q":
+        "tests/test_fuzz_mavlink.py::test_every_message_id_with_random_truncated_and_oversize_payloads (the four "
+        "files are in the suite)",
     "python -m build": "tests/test_packaging.py::installed (builds the sdist and the wheel)",
     "pip install dist/quatstack-*.whl": "tests/test_packaging.py::installed (the wheel in a fresh venv)",
     "python3 -m venv ~/quatstack && ~/quatstack/bin/pip install dist/quatstack-*.whl":

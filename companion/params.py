@@ -31,8 +31,11 @@ def number_text(value: float) -> str:
         return repr(value)
     for digits in range(1, 10):
         text = f"{value:.{digits}g}"
-        if struct.unpack("<f", struct.pack("<f", float(text)))[0] == value:
-            return text
+        try:
+            if struct.unpack("<f", struct.pack("<f", float(text)))[0] == value:
+                return text
+        except OverflowError:  # near float32's largest, fewer digits round past it (3.4e38 -> 4e+38)
+            continue
     return repr(value)
 
 

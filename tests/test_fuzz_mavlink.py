@@ -119,9 +119,13 @@ def new_errors(h, before: int) -> list[str]:
 
 @pytest.fixture(scope="module")
 def chaos(tmp_path_factory):
-    """A vehicle that takes every kind of bad input; a fixed port, so a fuzzed reboot keeps it."""
+    """A vehicle that takes every kind of bad input; a fixed port, so a fuzzed reboot keeps it.
+    SIGN_SETUP 0: a fuzzed SETUP_SIGNING from this computer would otherwise give it a random key
+    (as the operator's first setup may, docs/mavlink.md), and every unsigned frame after would be
+    refused (tests/test_signing.py covers the setup)."""
     port = free_udp_port()
-    h = Harness(tmp_path_factory.mktemp("chaos") / "state", links=[f"udpin:127.0.0.1:{port}"]).start()
+    h = Harness(tmp_path_factory.mktemp("chaos") / "state", links=[f"udpin:127.0.0.1:{port}"],
+                params={"SIGN_SETUP": 0}).start()
     client = Client(port)
     assert client.alive()
     yield h, client
@@ -352,3 +356,12 @@ def test_rejections_are_told_in_one_line_at_most_every_period():
     assert r.news(11.0) == "ignored since the last 10 s: 5 frames with a bad CRC"
     assert r.news(30.0) is None  # nothing new
     assert r.total == 1239
+
+
+def test_a_refusal_names_a_value_near_the_largest_float32_without_failing():
+    """Found by test_param_set_any_value_and_type_leaves_a_legal_value: the shortest text of a value
+    near float32's largest rounded past it (3.4e38 -> '4e+38') and packing it raised."""
+    from companion.params import Param, ParamError
+    largest = struct.unpack("<f", struct.pack("<f", 3.4028e38))[0]
+    with pytest.raises(ParamError, match=r"3\.4028e\+38 is above the maximum 10"):
+        Param("X_TEST", 1.0, "", "a test parameter", max=10.0).check(largest)

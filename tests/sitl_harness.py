@@ -49,12 +49,12 @@ def run_with_companion(tmp_path, scenario_text: str, duration: float, stats: boo
     return asyncio.run(main())
 
 
-def fly_fleet(scenario_path, tmp_path, mode: str, duration: float) -> tuple[dict, Launch]:
+def fly_fleet(scenario_path, tmp_path, mode: str, duration: float) -> tuple[dict, dict]:
     """`quatstack up`'s Launch of a fleet scenario flown to its end as a user flies it: a ground
     station per vehicle selects `mode` and arms, then keeps listening and sending its heartbeat
     (a vehicle that lost its GCS says MAV_STATE_CRITICAL, which its peers take for faulty) until
     the simulator ends at `duration` and writes the truth. The truth logs {vehicle: {column: array}}
-    and the (stopped) launch, for its logs."""
+    and every child's log file {"the peer router": Path, ...}."""
     launch = Launch(scenario_path, gcs_port=None, api_base=None, sim_base=0, state_root=tmp_path / "state",
                     truth_dir=tmp_path / "truth", duration=duration, armband=False)
     assert launch.peers
@@ -78,9 +78,10 @@ def fly_fleet(scenario_path, tmp_path, mode: str, duration: float) -> tuple[dict
         finally:
             for gcs in stations:
                 gcs.close()
+        child_logs = dict(zip(launch.names, launch.logs))  # the launch forgets its children once stopped
     logs = {}
     for spec in launch.scenario.vehicles:
         with (tmp_path / "truth" / f"{spec.name}.csv").open() as f:
             rows = list(csv.DictReader(f))
         logs[spec.name] = {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
-    return logs, launch
+    return logs, child_logs

@@ -30,9 +30,9 @@ def formation3(tmp_path, peers: str = "") -> "Path":
 
 def fly(tmp_path, peers: str = "") -> tuple[dict, "Path"]:
     """Fly formation3 as processes to its end; the truth logs {vehicle: [(t, x, y, z)]}, the router's log."""
-    logs, launch = fly_fleet(formation3(tmp_path, peers), tmp_path, "FORMATION", DURATION)
+    logs, child_logs = fly_fleet(formation3(tmp_path, peers), tmp_path, "FORMATION", DURATION)
     rows = {name: list(zip(log["t"], log["p_x"], log["p_y"], log["p_z"])) for name, log in logs.items()}
-    return rows, launch.logs[launch.names.index("the peer router")]
+    return rows, child_logs["the peer router"]
 
 
 def check(logs: dict) -> dict:

@@ -8,7 +8,10 @@ Off unless the environment asks (bench/soak.py sets both for the processes it st
 Each line covers the ticks since the previous one: `ticks`, jitter = |wall interval − frame
 interval| between consecutive answered frames (the frames' own clock is the simulator's or the
 firmware's, so a missed frame is not counted as jitter) as `jitter_p50_us` / `jitter_p99_us` /
-`jitter_max_us`, `jitter_max_at` (epoch s of the worst tick), `missed` (frames never seen, from gaps in the frame clock), `armed` and `in_air`
+`jitter_max_us`, `jitter_max_at` (epoch s of the worst tick), `missed` (frames not answered, from gaps in
+the frame clock: never seen, or passed over while catching up, companion/process.py), `lag_max_us`
+(how far the loop fell behind the frame clock within the line: max − min of wall − frame time; a
+backlog worked through frame by frame has small jitter and a large lag), `armed` and `in_air`
 at the line, `rss_kb` (VmRSS) and, when traced, `traced_kb` / `traced_peak_kb`
 (tracemalloc.get_traced_memory()). Tracing is per system id because it slows every allocation
 (Python's tracemalloc hooks each one): traced companions pay it, the others run as they fly.
@@ -64,7 +67,8 @@ class LoopStats:
                        jitter_max_at=time.time() - (self.clock() - wall[worst + 1]),  # epoch s of the worst tick
                        jitter_p99_us=float(np.percentile(jitter, 99) * 1e6),
                        jitter_max_us=float(jitter.max() * 1e6), period_us=period * 1e6,
-                       missed=int(np.clip(np.rint(dsim / period) - 1, 0, None).sum()) if period > 0 else 0)
+                       missed=int(np.clip(np.rint(dsim / period) - 1, 0, None).sum()) if period > 0 else 0,
+                       lag_max_us=float(np.ptp(wall - sim) * 1e6))
         out["rss_kb"] = rss_kb(os.getpid())
         if self.trace:
             current, peak = tracemalloc.get_traced_memory()

@@ -137,9 +137,10 @@ class Onboard:
             raise
 
     def step(self, t: float, reference, accel, gyro, mocap=None, truth=None, gps=None, baro=None, mag=None,
-             law=None):
+             law=None, hold: bool = False):
         """One pass per sensor frame: the estimator takes every sample; `reference`, the controller and
-        the mixer run when the attitude loop is due (LOOP_ATT_HZ), the last commands hold in between.
+        the mixer run when the attitude loop is due (LOOP_ATT_HZ), the last commands hold in between
+        and on a frame with `hold` (a stale frame, newer ones already queued: only its samples count).
         mocap/truth: (p, v, q) or None; with neither, the last pose holds. gps: (p, v, eph, epv) in
         the local thesis frame (m, m/s), baro: altitude above the origin (m), mag: body field
         (gauss), each only when a new sample arrived with this tick. law: None, or
@@ -156,7 +157,7 @@ class Onboard:
         pose = mocap if mocap is not None else truth
         if pose is not None:
             est.on_mocap(t, *pose)
-        if not self.attitude_gate.due(t) and self._commands is not None:
+        if (hold or not self.attitude_gate.due(t)) and self._commands is not None:
             return self._commands, self.last_output, self._ref  # between attitude ticks: hold
         state = est.estimate()
         self.last_state = state

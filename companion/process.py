@@ -10,6 +10,12 @@ instead (q_d, thrust as a fraction of all rotors at full thrust; None, 0 when mo
 Time is the frame's: the simulator's clock in lockstep, the firmware's otherwise, so the same
 code runs both ways. With a bridge that offers run_frames (sitl) each frame is answered from
 inside the socket reader, without an asyncio task wake-up per frame (the lockstep fast path).
+A real-time simulator does not wait: a loop that stalled (CPU starved, a slow write) reads a
+backlog of frames at once. Answering each in turn would fly on states as old as the backlog, and a
+loop that costs more than its period would never catch up (a delay that grows until the
+vehicle oscillates); so a frame with newer ones in the same read (frame.behind) only feeds the
+estimator and the monitors, and the newest is ticked and answered. In lockstep one frame is in
+flight at a time, so nothing changes there.
 The MAVLink server answers ground stations on its own asyncio task; it runs while the loop waits
 for the next frame (and the loop yields to it when frames are queued).  With `armband`, a UDP
 socket on the same loop feeds the armband's datagrams to the vehicle (companion/armband_link.py);
@@ -172,6 +178,9 @@ class OnboardProcess:
             return duration is not None and frame.t - t0 >= duration
 
         def lockstep(frame) -> bool:  # run_frames handler: tick, answer, and say whether to stop
+            if frame.behind:  # real time, newer frames already read: take its samples, answer the newest
+                self.tick.commands(frame, hold=True)
+                return False
             commands = self.tick.commands(frame)  # self.*: a restart swaps them
             bridge.answer_motors(commands, self.vehicle.motors_live)
             return finished(frame)

@@ -54,7 +54,9 @@ class OnboardTick:
         self.ticks, self.t = 0, 0.0
         self._forwarded = None  # the motor test last handed to a flight controller bridge
 
-    def commands(self, frame) -> list[float]:
+    def commands(self, frame, hold: bool = False) -> list[float]:
+        """The motor commands answering `frame`; with `hold` the frame only feeds the estimator, the
+        vehicle's monitors and fault detectors, and the last commands come back (Onboard.step)."""
         onboard, vehicle = self.onboard, self.vehicle
         t = self.t = frame.t
         accel, gyro = frame.accel, frame.gyro
@@ -91,7 +93,7 @@ class OnboardTick:
             if frame.baro_alt is not None:
                 baro = frame.baro_alt - self._origin_seen[2]
         commands, _, _ = onboard.step(t, self._reference, accel, gyro, mocap, None,
-                                      gps=gps, baro=baro, mag=frame.mag, law=self._law)
+                                      gps=gps, baro=baro, mag=frame.mag, law=self._law, hold=hold)
         out, state = onboard.last_output, onboard.last_state  # the fault detectors (companion/fault_detector.py)
         vehicle.manager.failsafes.check_faults(
             t, accel, gyro, pose.q if pose is not None else None, state.q if state is not None else None,

@@ -91,6 +91,7 @@ class SensorFrame:
     mocap: Pose | None = None  # when a new mocap/odometry sample arrived with this frame
     truth: Pose | None = None  # ground truth (HIL_STATE_QUATERNION), when the simulator sends it
     extra: dict = field(default_factory=dict)  # "contacts": [ContactReport] heard since the last frame
+    behind: int = 0  # newer frames that arrived in the same read (a real-time stack that fell behind)
 
 
 class BridgeError(RuntimeError):

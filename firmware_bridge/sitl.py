@@ -32,7 +32,11 @@ Frames: everything out of the bridge is in the thesis frame (firmware_bridge/fra
 truth positions are local metres about `origin` (lat deg, lon deg, alt m); when not given, the
 first HIL_STATE_QUATERNION sets it, as PX4 sets its ground-truth reference.
 
-Lockstep: call send_motors exactly once per frame; a second answer to the same frame, or an
+Real time: a frame carries `behind`, the HIL_SENSORs that came after it in the same read (a
+stack that fell behind a simulator that does not wait); the onboard process answers only the
+newest (companion/process.py).  In lockstep one HIL_SENSOR is in flight at a time: behind is 0.
+
+Lockstep: call send_motors at most once per frame; a second answer to the same frame, or an
 answer before any frame, is a BridgeError (a stray actuator message would make a lockstep
 simulator step twice, or lag one step for ever).
 """
@@ -183,6 +187,9 @@ class SitlBridge(Bridge):
         self._gps = self._mocap = self._truth = None
         self._contacts: list[ContactReport] = []  # other systems heard since the last frame
         self._frame_time_usec: int | None = None
+        self._sensor_types = {mavlink.MAVLink_hil_sensor_message,
+                              self._fast.messages[mavlink.MAVLink_hil_sensor_message.id].record}
+        self._sensors_ahead = 0  # HIL_SENSORs (IMU 0) of the current read not yet made frames
         self._answered = True
         self.armed = False
         self.simulator_heartbeat = None  # the last HEARTBEAT the simulator sent, if any
@@ -409,6 +416,8 @@ class SitlBridge(Bridge):
     def _on_bytes(self, data: bytes) -> None:
         msgs = self._fast.feed(data)
         if msgs:
+            sensors = self._sensor_types
+            self._sensors_ahead = sum(1 for msg in msgs if type(msg) in sensors and msg.id == 0)
             handlers = self._handlers
             for msg in msgs:
                 handler = handlers.get(type(msg))
@@ -442,6 +451,7 @@ class SitlBridge(Bridge):
     def _on_hil_sensor(self, m) -> None:
         if m.id != 0:  # the instance field `id` (IMU index); PX4 locksteps on IMU 0 only
             return
+        self._sensors_ahead = max(self._sensors_ahead - 1, 0)
         fields = m.fields_updated
         if fields & ACCEL_BITS == ACCEL_BITS:
             self._accel = (m.xacc, -m.yacc, -m.zacc)  # FRD -> FLU specific force
@@ -457,6 +467,7 @@ class SitlBridge(Bridge):
         self._gps = self._mocap = self._truth = None
         if self._contacts:
             frame.extra["contacts"], self._contacts = self._contacts, []
+        frame.behind = self._sensors_ahead
         self._queue.push(m.time_usec, frame)
 
     def _on_hil_gps(self, m) -> None:

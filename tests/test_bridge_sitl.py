@@ -489,3 +489,46 @@ def test_udpout_and_udpin():
     sim.start()
     assert run(go(f"udpin:127.0.0.1:{port}")) == pytest.approx([1.0, 1.004, 1.008, 1.012, 1.016])
     assert len(sim.finish()) == 5
+
+
+# ---- a companion behind a real-time simulator -------------------------------------------------
+
+def test_a_companion_behind_answers_only_the_newest_frame_of_a_backlog(tmp_path):
+    """A real-time simulator does not wait: a companion whose loop stalled reads the frames queued
+    meanwhile in one go. Each stale one feeds the estimator; only the newest is ticked and answered
+    (answering all in turn flies on old states, and a loop slower than its period never catches up:
+    the soak's traced vehicle oscillated and flipped that way)."""
+    from companion.process import OnboardProcess
+    from missions.runner import vehicle_model
+    from sitl.airframe import load_airframe
+
+    backlog = [T0 + 4000 * k for k in range(1, 26)]  # 100 ms of frames written while the loop stalled
+
+    def script(link):
+        link.send(hil_sensor(T0))
+        first = link.recv_type("HIL_ACTUATOR_CONTROLS")
+        link.send(*[hil_sensor(t) for t in backlog])  # one write: what the stalled loop reads at once
+        answers = [first]
+        while (answer := link.recv_type("HIL_ACTUATOR_CONTROLS", timeout=1.0)) is not None:
+            answers.append(answer)
+        return [a.time_usec for a in answers if a is not None]
+
+    sim = StandInSimulator(script)
+    sim.start()
+    airframe = load_airframe("thesis_quad")
+    bridge = SitlBridge(f"tcp:127.0.0.1:{sim.port}", px4_order=airframe.px4_order(), connect_timeout=5.0,
+                        frame_timeout=5.0)
+    process = OnboardProcess(vehicle_model(airframe), bridge, ["udpin:127.0.0.1:0"], state_dir=tmp_path)
+    answered = []
+
+    async def go():
+        await process.start()
+        try:
+            await process.fly(on_tick=lambda frame, vehicle, onboard: answered.append(round(frame.t * 1e6)))
+        except BridgeError:
+            pass  # the stand-in closed the link: the end of its script
+
+    run(go())
+    assert sim.finish() == [T0, backlog[-1]]  # the newest frame answered, none of the stale ones
+    assert answered == [T0, backlog[-1]]
+    assert process.tick.ticks == 1 + len(backlog)  # every frame's samples went to the estimator

@@ -49,6 +49,20 @@ def test_loop_stats_measure_jitter_against_the_frame_clock_and_count_missed_fram
     assert line["jitter_p50_us"] == pytest.approx(0.0, abs=1e-3)
     assert line["jitter_max_us"] == pytest.approx(300.0, rel=1e-6)  # late, then back on time: 300 µs each way
     assert line["armed"] and line["in_air"] and line["rss_kb"] > 0 and "traced_kb" not in line
+    assert line["lag_max_us"] == pytest.approx(300.0, rel=1e-6)  # never further behind than the late ticks
+
+
+def test_loop_stats_see_a_backlog_that_jitter_does_not(tmp_path):
+    """A loop 100 ms behind that answers its queued frames back to back at the frame rate: the
+    intervals look regular, the lag does not (what the soak's traced vehicle flew on)."""
+    clock = SteppedClock()
+    stats = LoopStats(tmp_path / FILE_NAME, every=10.0, clock=clock)
+    for k in range(100):
+        clock.now = k * 0.004 + min(k, 25) * 0.004  # falls behind by one frame per tick for 25 ticks, stays there
+        stats(SimpleNamespace(t=k * 0.004), None, None)
+    summary = stats.summary()
+    assert summary["jitter_p50_us"] == pytest.approx(0.0, abs=1e-3) and summary["missed"] == 0
+    assert summary["lag_max_us"] == pytest.approx(100e3, rel=1e-6)
 
 
 def test_traced_companions_report_their_traced_memory(tmp_path):

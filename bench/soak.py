@@ -15,7 +15,8 @@ Starts what `quatstack up --realtime` starts (missions/launcher.py's Launch: `qu
 - MAVProxy (its own process) on another link, forwarding everything to a pymavlink counter here
   (--streamrate -1: it asks for no stream rates of its own).
 The companions run with QUATSTACK_LOOP_STATS (companion/loop_stats.py): each writes its loop's
-jitter |wall interval − frame interval| (p50 / p99 / max), missed frames and RSS every --sample s;
+jitter |wall interval − frame interval| (p50 / p99 / max), lag behind the frame clock, missed frames
+and RSS every --sample s;
 QUATSTACK_TRACEMALLOC traces allocations in the companions of --tracemalloc (vehicle 1 by default:
 tracing slows every allocation, so it is not put on all).
 
@@ -23,7 +24,7 @@ Every --sample s (60): each process's RSS (/proc/PID/status VmRSS) and CPU (/pro
 stime over the interval, % of one core), each companion's last loop line, who is in the air (the
 listener's LOCAL_POSITION_NED), the machine's load average. At the end, markdown tables: per
 sample, per process (RSS first / last, slope by least squares over the samples after the first, kB
-per minute; traced memory slope; CPU mean / max), per vehicle (worst minute's jitter, missed,
+per minute; traced memory slope; CPU mean / max), per vehicle (worst minute's jitter, worst lag, missed,
 message rates at each ground station against the configured rates, mission round trips).
 Exit status 1 when a check fails (printed under "checks"): a process died, a vehicle was not in
 the air at a sample, a mission came back different, a ground station did not hear a vehicle, a
@@ -441,8 +442,8 @@ def tables(r: dict) -> tuple[list[str], list[str]]:
                    f"{fmt(100 * max(cpu) if cpu else None, '.1f')} |")
     rates = r["rates"]
     heads = " / ".join(f"{m} {CONFIGURED[m]:g}" for m in RATED)
-    out += ["", f"| vehicle | jitter p50 / p99 / max µs (worst minute) | missed | pymavlink Hz ({heads}) | "
-            f"MAVProxy Hz | MAVSDK position Hz | missions |", "|---:|---:|---:|---:|---:|---:|---:|"]
+    out += ["", f"| vehicle | jitter p50 / p99 / max µs (worst minute) | lag max ms | missed | pymavlink Hz ({heads}) | "
+            f"MAVProxy Hz | MAVSDK position Hz | missions |", "|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for v in range(1, n + 1):
         lines = [line for line in r["loop_lines"][v] if "jitter_p99_us" in line]
         if not lines:
@@ -465,8 +466,10 @@ def tables(r: dict) -> tuple[list[str], list[str]]:
         if mavsdk is not None and v == MAVSDK_SYSID and mavsdk["position"] <= 0:
             failed.append("MAVSDK heard no position of vehicle 1")
         per_vehicle = r["missions"]["per_vehicle"]
+        lags = [line["lag_max_us"] for line in lines if "lag_max_us" in line]
         out.append(f"| {v} | {fmt(worst.get('jitter_p50_us'))} / {fmt(worst.get('jitter_p99_us'))} / "
-                   f"{fmt(worst.get('jitter_max_us'))} | {sum(line.get('missed', 0) for line in lines)} | "
+                   f"{fmt(worst.get('jitter_max_us'))} | {fmt(max(lags) / 1e3 if lags else None)} | "
+                   f"{sum(line.get('missed', 0) for line in lines)} | "
                    f"{row[0]} | {row[1]} | {pos} | {per_vehicle.get(v, 0)} |")
     m = r["missions"]
     out += ["", "| client | mission round trips | different on download | failed |", "|---|---:|---:|---:|"]

@@ -39,6 +39,7 @@ the air and started again carries on.
 from __future__ import annotations
 
 import asyncio
+import importlib
 import logging
 import time
 from pathlib import Path
@@ -80,6 +81,16 @@ async def run_onboard(model: VehicleModel, bridge, links: list[str], sysid: int 
         process.server.params.set(name, value)
     await process.start()
     return await process.fly(duration, on_tick)
+
+
+# what modes import where they are first used (so that the command line and the simulator start
+# without them, tests/test_startup.py); the onboard process loads them at its start
+FLIGHT_LIBRARIES = ("filterpy.kalman", "scipy.sparse", "osqp")
+
+
+def _load_flight_libraries() -> None:
+    for name in FLIGHT_LIBRARIES:
+        importlib.import_module(name)
 
 
 class OnboardProcess:
@@ -126,6 +137,9 @@ class OnboardProcess:
         return self.past_handler_errors + self.server.handler_errors
 
     async def start(self) -> None:
+        # before anything flies: a library first imported in the air (filterpy at the first target
+        # report, osqp at an MPC planner's start) would stall the loop for ~1 s, past FS_FC_TIMEOUT
+        await asyncio.to_thread(_load_flight_libraries)
         if self.armband_address is not None:  # first: a port in use fails before anything is started
             self.armband = await open_armband_link(self.armband_address, lambda: self.vehicle)
         if self.peer_address is not None:

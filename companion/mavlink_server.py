@@ -459,7 +459,7 @@ class MavlinkServer:
         self.tlog: Tlog | None = None
         self._want_tlog = tlog
         self._task: asyncio.Task | None = None
-        self._param_tasks: set[asyncio.Task] = set()
+        self._param_tasks: dict[tuple, asyncio.Task] = {}  # (link, peer key) -> its PARAM_REQUEST_LIST answer
         self._upload: _Upload | None = None
         self._last_shown = None
         self._frame_shown = None  # (origin version, home) last announced
@@ -516,7 +516,7 @@ class MavlinkServer:
             except (asyncio.CancelledError, Exception):
                 pass
             self._task = None
-        for task in list(self._param_tasks):
+        for task in list(self._param_tasks.values()):
             task.cancel()
         for link in self.links:
             await link.close()
@@ -1186,9 +1186,16 @@ class MavlinkServer:
                 logged = True
 
     def _on_param_request_list(self, link, peer, msg) -> None:
+        # A new request restarts the list for that client (as PX4 does): repeated requests must not
+        # multiply the stream (40 of them flooded the client until it lost a PARAM_ERROR).
+        key = (id(link), getattr(peer, "key", None))
+        running = self._param_tasks.pop(key, None)
+        if running is not None:
+            running.cancel()
         task = asyncio.create_task(self._send_all_params(link, peer))
-        self._param_tasks.add(task)
-        task.add_done_callback(self._param_tasks.discard)
+        self._param_tasks[key] = task
+        task.add_done_callback(lambda done: self._param_tasks.pop(key, None) if self._param_tasks.get(key) is done
+                               else None)
 
     async def _send_all_params(self, link, peer) -> None:
         for i, name in enumerate(self.params.names):

@@ -8,7 +8,6 @@ reports each item as reached.  Its parameter encoding and mode decoding are writ
 here, not imported from the client, so that one bug cannot hide in both.
 """
 
-import asyncio
 import math
 import os
 import socket
@@ -31,6 +30,7 @@ from missions.gcs_client import (  # noqa: E402
     decode_param_bytes, encode_param_value, parse_mode,
 )
 from missions.mission_files import PlanItem, make_item, parse_plan, read_mission, renumber  # noqa: E402
+from mavsdk_session import run_session  # noqa: E402
 
 mavlink = mavutil.mavlink
 ROOT = Path(__file__).resolve().parents[1]
@@ -742,7 +742,7 @@ def test_mavsdk_mission_raw_upload_start_monitor(vehicle, tmp_path):
             await gcs.monitor(0.5, lines.append, period=0.2)
             return back, plan_items
 
-    back, plan_items = asyncio.run(asyncio.wait_for(scenario(), timeout=20))
+    back, plan_items = run_session(scenario, 20.0)
     wire = [i.to_wire() for i in items]
     assert [(m.seq, m.command, m.frame, m.x, m.y) for m in v.mission] == \
            [(w["seq"], w["command"], w["frame"], w["x"], w["y"]) for w in wire]

@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from vehicle_harness import ORIGIN, Harness  # noqa: E402
 
 from vocabulary import geodesy  # noqa: E402
+from mavsdk_session import run_session  # noqa: E402
 
 REL_INT = 6  # MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 MISSION_FRAME = 2
@@ -135,7 +136,7 @@ def test_mavsdk_flies_arm_takeoff_mission_land(tmp_path):
     port = free_udp_port()
     h = Harness(tmp_path / "state", links=[f"udpout:127.0.0.1:{port}"]).start()
     try:
-        report = asyncio.run(asyncio.wait_for(fly(h, port), 60.0))  # a guard against a hang
+        report = run_session(lambda: fly(h, port), 60.0)
     finally:
         h.stop()
     assert report["all_ok"]
@@ -192,7 +193,7 @@ def test_mavsdk_reads_every_parameter_battery_home_and_flies_offboard_then_rtl(t
     port = free_udp_port()
     h = Harness(tmp_path / "state", links=[f"udpout:127.0.0.1:{port}"]).start()
     try:
-        report = asyncio.run(asyncio.wait_for(offboard_and_home(h, port), 60.0))
+        report = run_session(lambda: offboard_and_home(h, port), 60.0)
     finally:
         h.stop()
     assert set(report["params"]) == set(h.server.params.names)
@@ -246,7 +247,7 @@ def test_mavsdk_takes_off_and_lands_the_companion_process_on_each_bridge(tmp_pat
         procs.spawn("companion", ["-m", "missions.cli", "companion", "--airframe", "thesis_quad", "--bridge", bridge,
                                   "--fc", fc, "--gcs", f"udpout:127.0.0.1:{port}",
                                   "--state-dir", str(tmp_path / "state")])
-        report = asyncio.run(asyncio.wait_for(take_off_and_land(port), 90.0))
+        report = run_session(lambda: take_off_and_land(port), 90.0)
     finally:
         procs.stop()
     assert report["takeoff_alt"] == pytest.approx(2.5)

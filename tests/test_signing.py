@@ -21,6 +21,7 @@ from companion.signing import (KeyFileError, LinkSigning, create_key_file, key_f
                                key_of_passphrase, read_key_file)
 from missions import gcs_cli  # noqa: E402
 from vehicle_harness import ORIGIN, Harness, MiniGcs  # noqa: E402
+from mavsdk_session import run_session  # noqa: E402
 
 KEY = key_of_passphrase("correct horse battery staple")
 OTHER_KEY = key_of_passphrase("wrong")
@@ -324,7 +325,7 @@ def test_mavsdk_hears_a_signed_vehicle_but_cannot_command_it(tmp_path):
             return position
 
     try:
-        position = asyncio.run(asyncio.wait_for(session(), 30.0))
+        position = run_session(session, 30.0)
         assert abs(position.latitude_deg - ORIGIN[0]) < 1e-3
         assert not h.vehicle.armed and h.server.signing.refused["unsigned"] >= 1
     finally:

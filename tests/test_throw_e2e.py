@@ -18,6 +18,7 @@ from missions.launcher import Launch  # noqa: E402
 from missions.mission_files import PlanItem  # noqa: E402
 from missions.scenario import SCENARIO_DIR, load_scenario  # noqa: E402
 from vocabulary import geodesy, px4_modes  # noqa: E402
+from mavsdk_session import run_session  # noqa: E402
 
 REL_ALT = 3  # MAV_FRAME_GLOBAL_RELATIVE_ALT
 NAV_WAYPOINT = 16
@@ -127,7 +128,7 @@ def test_mavsdk_selects_throw_by_mavlink_direct_and_sees_the_recovery(tmp_path):
             return texts
 
     with Launch(path, gcs_port=None, api_base=None, sim_base=0, state_root=tmp_path / "state") as launch:
-        texts = asyncio.run(asyncio.wait_for(fly(launch.gcs_port), timeout=90.0))
+        texts = run_session(lambda: fly(launch.gcs_port), 90.0)
         assert launch.alive(), launch.exited()
     for words in STAGES:
         assert any(words in t for t in texts), (words, texts)

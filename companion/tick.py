@@ -31,6 +31,7 @@ from companion.vehicle import Vehicle
 from vocabulary.geodesy import geodetic_to_local
 
 BRIDGE_NEWS_EVERY = 10  # frames between looks at the bridge's origin (an FC reports it at 1 Hz)
+READY_CHECK_EVERY = 25  # frames between looks at the pre-arm checks, for the console's "ready to arm"
 SOURCE_WORDS = {MOCAP: "motion capture", GPS: "GPS + IMU, no motion capture"}
 
 
@@ -53,6 +54,7 @@ class OnboardTick:
         self._reference, self._law = vehicle.manager.reference, vehicle.attitude_law  # bound once: per frame
         self.ticks, self.t = 0, 0.0
         self._forwarded = None  # the motor test last handed to a flight controller bridge
+        self._ready = False  # the console was told "ready to arm" and nothing failed since
 
     def commands(self, frame, hold: bool = False) -> list[float]:
         """The motor commands answering `frame`; with `hold` the frame only feeds the estimator, the
@@ -100,6 +102,8 @@ class OnboardTick:
             out.q_d if out is not None else None, out.thrust / self.full_thrust if out is not None else None,
             state.v[2] if state is not None else None)
         self.ticks += 1
+        if self.announce is not None and self.ticks % READY_CHECK_EVERY == 0:
+            self._readiness()
         if vehicle.motor_test is not None:  # DO_MOTOR_TEST on the ground (vehicle.motors_live goes with it)
             commands = self._motor_test(t, commands)
         return commands
@@ -156,6 +160,15 @@ class OnboardTick:
         else:
             self._settled = False  # NAV_ORIGIN_SRC set back to auto: decide the origin again
         self._origin_version, self._origin_known = local.version, known
+
+    def _readiness(self) -> None:
+        """Tell the console when the pre-arm checks first pass, and again after they failed: the
+        operator's cue that `arm` will be taken (a ground station shows it from SYS_STATUS)."""
+        manager = self.vehicle.manager
+        ready = manager.armed or not manager.prearm_failures()
+        if ready and not self._ready and not manager.armed:
+            self.announce("ready to arm")
+        self._ready = ready
 
     def _tell(self, text: str) -> None:
         self.vehicle.ctx.text(Severity.INFO, text)

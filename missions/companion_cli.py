@@ -25,8 +25,10 @@ examples:
   quatstack sitl demo_field &                              # the simulator on tcp:127.0.0.1:4560
   quatstack companion --airframe thesis_quad --bridge sitl --fc tcp:127.0.0.1:4560 \\
       --gcs udpout:127.0.0.1:14550 --gcs udpout:127.0.0.1:14540 --armband udpin:127.0.0.1:14650
-  quatstack gcs arm && quatstack gcs takeoff 2 && quatstack gcs land
+  quatstack gcs arm && quatstack gcs takeoff 2 && quatstack gcs land   # once it prints "ready to arm"
 
+The companion prints "ready to arm" when the pre-arm checks first pass (the flight controller's
+link, the IMU and a position estimate), and again whenever they pass after failing.
 Connection strings use pymavlink's grammar: udpin:HOST:PORT, udpout:HOST:PORT, udpbcast:HOST:PORT,
 tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyAMA0:921600 (default baud 115200); --bridge sitl takes
 tcp:, udpin: or udpout:; --armband takes udpin: (`quatstack armband --to udp:127.0.0.1:14650`

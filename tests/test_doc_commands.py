@@ -215,9 +215,9 @@ FINISHING = {"quatstack run", "quatstack scenarios", "quatstack airframes", "qua
 
 # Commands (and blocks) that another test runs, more thoroughly than a rerun here would.
 ELSEWHERE = {
-    ".venv/bin/python -m pytest tests/test_fuzz_mavlink.py tests/test_fuzz_sitl.py tests/test_fuzz_armband.py "
-    "tests/test_fuzz_files.py -q":
-        "tests/test_fuzz_mavlink.py::test_every_message_id_with_random_truncated_and_oversize_payloads (the four "
+    ".venv/bin/python -m pytest tests/test_fuzz_mavlink.py tests/test_fuzz_transfers.py tests/test_fuzz_sitl.py "
+    "tests/test_fuzz_armband.py tests/test_fuzz_files.py -q":
+        "tests/test_fuzz_mavlink.py::test_every_message_id_with_random_truncated_and_oversize_payloads (the five "
         "files are in the suite)",
     "python -m build": "tests/test_packaging.py::installed (builds the sdist and the wheel)",
     "pip install dist/quatstack-*.whl": "tests/test_packaging.py::installed (the wheel in a fresh venv)",

@@ -32,7 +32,7 @@ from missions.mission_files import read_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 WELL_KNOWN_PORTS = (4560, 14540, 14550, 14580, 14600, 14650)
-READY = {"sitl": "ready", "companion": "companion sys", "fc-emulator": "ready", "up": "stops everything",
+READY = {"sitl": "ready", "companion": "ready to arm", "fc-emulator": "ready", "up": "stops everything",
          "peers": "ready"}
 SERVES = set(READY)  # commands that run until stopped
 

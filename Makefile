@@ -23,8 +23,10 @@ demo: $(STAMP)
 	$(VENV)/bin/quatstack run missions/scenarios/thesis_circle.toml \
 	    --plot $(OUT)/thesis_circle.png --json $(OUT)/thesis_circle.json --csv $(OUT)/thesis_circle.csv
 
+# One worker per CPU (pytest-xdist), each file on one worker: its module fixtures start once, and
+# the suite's many waits on processes and sockets overlap (10 min on 2 CPUs, against 25 serially).
 test: $(STAMP)
-	$(VENV)/bin/python -m pytest
+	$(VENV)/bin/python -m pytest -n auto --dist loadfile
 
 bench: $(STAMP)
 	$(VENV)/bin/python bench/sim_speed.py

@@ -473,7 +473,7 @@ def test_make_targets():
         proc = subprocess.run(["make", "-n", "-B", target], cwd=ROOT, capture_output=True,
                               text=True, timeout=30)
         assert proc.returncode == 0, proc.stderr
-        assert {"test": "pytest", "setup": "pip install", "reliability": "bench/soak.py"}[target] in proc.stdout
+        assert {"test": "pytest -n auto --dist loadfile", "setup": "pip install", "reliability": "bench/soak.py"}[target] in proc.stdout
     long_runs = re.findall(r"bench/\S+\.py[^\n]*", subprocess.run(
         ["make", "-n", "-B", "reliability"], cwd=ROOT, capture_output=True, text=True, timeout=30).stdout)
     documented = (ROOT / "docs" / "RELIABILITY.md").read_text()

@@ -262,25 +262,34 @@ class Launch:
                 for p, name, log in zip(self.procs, self.names, self.logs) if p.poll() is not None]
 
     def stop(self, timeout: float = 10.0) -> None:
-        for p in reversed(self.procs):  # companions first, the router, then the simulator (writes its logs)
-            if p.poll() is None:
-                try:
-                    os.killpg(p.pid, signal.SIGTERM)
-                except ProcessLookupError:
-                    pass
+        # the companions and the router first, and only once they have ended the simulator (it
+        # writes its logs): a simulator gone first ends a companion on "the simulator closed the
+        # connection" before it reads its own SIGTERM
         end = time.monotonic() + timeout
-        for p in self.procs:
-            try:
-                p.wait(max(0.1, end - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait()
+        self._terminate(self.procs[1:], end - timeout / 2)
+        self._terminate(self.procs[:1], end)
         for handle in self._log_files:
             handle.close()
         self.procs.clear()
         self.names.clear()
         self.logs.clear()
         self._log_files.clear()
+
+    @staticmethod
+    def _terminate(procs: list[subprocess.Popen], deadline: float) -> None:
+        """SIGTERM to each process group, then wait until `deadline`; SIGKILL for what is left."""
+        for p in procs:
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
+        for p in procs:
+            try:
+                p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
 
     def __enter__(self):
         return self.start()

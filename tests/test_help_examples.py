@@ -32,7 +32,7 @@ from missions.mission_files import read_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 WELL_KNOWN_PORTS = (4560, 14540, 14550, 14580, 14600, 14650)
-READY = {"sitl": "ready", "companion": "ready to arm", "fc-emulator": "ready", "up": "stops everything",
+READY = {"sitl": "ready", "companion": "companion sys", "fc-emulator": "ready", "up": "stops everything",
          "peers": "ready"}
 SERVES = set(READY)  # commands that run until stopped
 
@@ -80,6 +80,7 @@ class Shell:
         self.env = {**os.environ, "HOME": str(scratch), "PYTHONUNBUFFERED": "1"}
         self.servers: list[tuple[str, subprocess.Popen, Path]] = []
         self.words: dict[str, str] = {}  # placeholders in examples (PORT) -> what a server printed
+        self.ready = dict(READY)  # what each server prints when it is ready (a test may ask for more)
 
     def argv(self, command: str) -> list[str]:
         for word, value in self.words.items():
@@ -126,7 +127,7 @@ class Shell:
             proc = subprocess.Popen(argv, cwd=self.dir, env=self.env, stdout=out, stderr=subprocess.STDOUT)
         self.servers.append((" ".join(argv[3:]), proc, log))
         end = time.monotonic() + 90
-        while READY[argv[3]] not in log.read_text(errors="replace"):
+        while self.ready[argv[3]] not in log.read_text(errors="replace"):
             assert proc.poll() is None, f"{' '.join(argv[3:])} exited: {log.read_text()[-2000:]}"
             assert time.monotonic() < end, f"{' '.join(argv[3:])} never said it was ready: {log.read_text()}"
             time.sleep(0.05)
@@ -255,6 +256,7 @@ def test_armband_examples_send_or_record(shell, line):
 
 
 def test_companion_examples_fly_as_one_session(shell):
+    shell.ready["companion"] = "ready to arm"  # as the help says to wait for, before `gcs arm`
     for line in EXAMPLES["quatstack companion"]:  # simulator &, companion, then a ground station
         shell.run(line)
     assert len(shell.servers) == 2

@@ -33,7 +33,8 @@ __all__ = [
     "add", "mul", "conj", "inv", "norm2", "normalize",
     "pose", "rotation", "translation", "translation_body", "transform_point",
     "log", "exp", "power", "sclerp",
-    "twist", "pose_rate", "body_force", "twist_rate", "simplified_input",
+    "twist", "pose_rate", "body_force", "dual_acceleration", "dual_input", "twist_rate",
+    "simplified_input",
 ]
 
 
@@ -192,36 +193,58 @@ def body_force(q: Quat, thrust_body: Vec3, mass: float, gravity: Vec3) -> Vec3:
     return Q.add(thrust_body, Q.rotate_inv(q, Q.scale(gravity, mass)))
 
 
-def _angular_accelerations(omega: Vec3, torque: Vec3, inertia: Vec3) -> tuple[Vec3, Vec3]:
-    """(a_v, J^-1 tau) with a_v = -J^-1 (Omega x J Omega) (2.60); J diagonal, principal axes."""
-    h = (inertia[0] * omega[0], inertia[1] * omega[1], inertia[2] * omega[2])
-    c = Q.cross(omega, h)
-    a_v = (-c[0] / inertia[0], -c[1] / inertia[1], -c[2] / inertia[2])
-    return a_v, (torque[0] / inertia[0], torque[1] / inertia[1], torque[2] / inertia[2])
+def _gyroscopic(omega: Vec3, inertia: Vec3) -> Vec3:
+    """a_v = -J^-1 (Omega x J Omega) (2.60), rad/s^2; J diagonal (principal axes)."""
+    c = Q.cross(omega, (inertia[0] * omega[0], inertia[1] * omega[1], inertia[2] * omega[2]))
+    return (-c[0] / inertia[0], -c[1] / inertia[1], -c[2] / inertia[2])
+
+
+def _torque_acceleration(torque: Vec3, inertia: Vec3) -> Vec3:
+    """J^-1 tau, rad/s^2; J diagonal."""
+    return (torque[0] / inertia[0], torque[1] / inertia[1], torque[2] / inertia[2])
+
+
+def _dual_add(a: DualVec, b: DualVec) -> DualVec:
+    return (Q.add(a[0], b[0]), Q.add(a[1], b[1]))
+
+
+def dual_acceleration(a: DualQuat, xi: DualVec, inertia: Vec3, literal: bool = False) -> DualVec:
+    """F^_v of (2.59)-(2.60), the torque-free part of the twist rate (an acceleration, not the
+    force F_v: S1 item 3); unit a, inertia the diagonal of J in kg m^2.
+
+    Default: a_v - (Omega x v_B) eps, exact because the dual part v_B of xi is the velocity in
+    rotating body axes (S1 item 5).  literal=True: (2.60) as printed,
+    a_v + (a_v x p_v + Omega x p_v') eps, which leaves out the rotating frame's Coriolis and
+    centripetal terms and so departs from the rigid body (2.31) whenever Omega != 0."""
+    omega, v_body = xi
+    a_v = _gyroscopic(omega, inertia)
+    if literal:
+        p_v = translation_body(a)
+        p_v_rate = Q.sub(v_body, Q.cross(omega, p_v))  # (2.57) solved for p_v'
+        return (a_v, Q.add(Q.cross(a_v, p_v), Q.cross(omega, p_v_rate)))
+    return (a_v, Q.scale(Q.cross(omega, v_body), -1.0))
+
+
+def dual_input(a: DualQuat, force_body: Vec3, torque: Vec3, mass: float, inertia: Vec3,
+               literal: bool = False) -> DualVec:
+    """u^_v of (2.59)-(2.60) for the wrench (force_body = F_v in N, torque tau in N m); unit a.
+
+    Default: J^-1 tau + m^-1 F_v eps.  literal=True: (2.60) as printed,
+    J^-1 tau + (J^-1 tau x p_v + m^-1 F_v) eps (see dual_acceleration for why it is not exact)."""
+    torque_acc = _torque_acceleration(torque, inertia)
+    linear = Q.scale(force_body, 1.0 / mass)
+    if literal:
+        return (torque_acc, Q.add(Q.cross(torque_acc, translation_body(a)), linear))
+    return (torque_acc, linear)
 
 
 def twist_rate(a: DualQuat, xi: DualVec, force_body: Vec3, torque: Vec3, mass: float,
                inertia: Vec3, literal: bool = False) -> DualVec:
-    """d xi/dt = F^_v + u^_v (2.59) for the wrench (force_body = F_v of (2.60), torque), unit a.
-
-    Default: the rigid body's exact twist rate, Omega' = a_v + J^-1 tau and, since the dual part
-    v_B of xi is the velocity in rotating body axes, v_B' = F_v/m - Omega x v_B (S1 item 5).
-    literal=True: (2.60) as printed, F^_v = a_v + (a_v x p_v + Omega x p_v') eps and
-    u^_v = J^-1 tau + (J^-1 tau x p_v + F_v/m) eps, which leaves out the Coriolis and
-    centripetal terms of the rotating frame and so departs from (2.31) whenever Omega != 0.
-    inertia is the diagonal of J in kg m^2."""
-    omega, v_body = xi
-    a_v, torque_acc = _angular_accelerations(omega, torque, inertia)
-    omega_rate = Q.add(a_v, torque_acc)
-    linear = Q.scale(force_body, 1.0 / mass)
-    if literal:
-        p_v = translation_body(a)
-        p_v_rate = Q.sub(v_body, Q.cross(omega, p_v))  # (2.57) solved for p_v'
-        dual_drift = Q.add(Q.cross(a_v, p_v), Q.cross(omega, p_v_rate))  # dual part of F^_v
-        dual_input = Q.add(Q.cross(torque_acc, p_v), linear)  # dual part of u^_v
-        return (omega_rate, Q.add(dual_drift, dual_input))
-    # the exact dual acceleration: F^_v = a_v - (Omega x v_B) eps, u^_v = J^-1 tau + F_v/m eps
-    return (omega_rate, Q.sub(linear, Q.cross(omega, v_body)))
+    """d xi/dt = F^_v + u^_v (2.59): Omega' = J^-1 (tau - Omega x J Omega) and, by default,
+    v_B' = F_v/m - Omega x v_B, the rigid body of (2.31) in twist form; literal=True sums the
+    printed (2.60) terms instead."""
+    return _dual_add(dual_acceleration(a, xi, inertia, literal),
+                     dual_input(a, force_body, torque, mass, inertia, literal))
 
 
 def simplified_input(omega: Vec3, force_body: Vec3, torque: Vec3, mass: float,
@@ -229,5 +252,5 @@ def simplified_input(omega: Vec3, force_body: Vec3, torque: Vec3, mass: float,
     """u^_v = -J^-1 (Omega x J Omega - tau) + m^-1 F_v eps (2.62), the twist rate of the
     simplified model (2.61) with xi = Omega + p_v' eps.  (2.61) drops Omega x v_B, so it matches
     the rigid body only while Omega x v_B = 0 (e.g. no rotation)."""
-    a_v, torque_acc = _angular_accelerations(omega, torque, inertia)
-    return (Q.add(a_v, torque_acc), Q.scale(force_body, 1.0 / mass))
+    return (Q.add(_gyroscopic(omega, inertia), _torque_acceleration(torque, inertia)),
+            Q.scale(force_body, 1.0 / mass))

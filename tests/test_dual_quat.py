@@ -328,3 +328,20 @@ def test_body_force_is_thrust_plus_gravity_in_body_axes(q):
     thrust = (0.0, 0.0, 15.0)
     f_v = D.body_force(q, thrust, MASS, GRAVITY)
     assert close(Q.rotate(q, f_v), Q.add(Q.rotate(q, thrust), Q.scale(GRAVITY, MASS)), 1e-12)
+
+
+@property_settings
+@given(poses, vectors, vectors, vectors, vectors)
+def test_twist_rate_is_the_sum_of_the_dual_acceleration_and_input(a, omega, v_body, force, torque):
+    """(2.59)-(2.60): F^_v (dual acceleration) + u^_v (dual input), each as printed or exact."""
+    xi = (omega, v_body)
+    for literal in (False, True):
+        drift = D.dual_acceleration(a, xi, INERTIA, literal=literal)
+        u = D.dual_input(a, force, torque, MASS, INERTIA, literal=literal)
+        total = D.twist_rate(a, xi, force, torque, MASS, INERTIA, literal=literal)
+        assert close(total, (Q.add(drift[0], u[0]), Q.add(drift[1], u[1])), 1e-12)
+    # as printed, the dual parts carry the lever terms a_v x p_v and J^-1 tau x p_v
+    p_v = D.translation_body(a)
+    printed = D.dual_input(a, force, torque, MASS, INERTIA, literal=True)
+    exact = D.dual_input(a, force, torque, MASS, INERTIA)
+    assert close(Q.sub(printed[1], exact[1]), Q.cross(printed[0], p_v), 1e-10)

@@ -214,8 +214,8 @@ def dual_acceleration(a: DualQuat, xi: DualVec, inertia: Vec3, literal: bool = F
 
     Default: a_v - (Omega x v_B) eps, exact because the dual part v_B of xi is the velocity in
     rotating body axes (S1 item 5).  literal=True: (2.60) as printed,
-    a_v + (a_v x p_v + Omega x p_v') eps, which leaves out the rotating frame's Coriolis and
-    centripetal terms and so departs from the rigid body (2.31) whenever Omega != 0."""
+    a_v + (a_v x p_v + Omega x p_v') eps, which sets p_v'' = F_v/m and so leaves out the rotating
+    frame's Euler, Coriolis and centripetal terms: it departs from (2.31) once Omega != 0."""
     omega, v_body = xi
     a_v = _gyroscopic(omega, inertia)
     if literal:

@@ -14,7 +14,7 @@ Functions documented "unit" assume a unit dual quaternion (||q_R|| = 1, q_R . q_
 
 from __future__ import annotations
 
-from math import atan2, cos, sin, sqrt
+from math import atan2, cos, sin
 
 from companion import quat as Q
 from companion.quat import Quat, Vec3
@@ -184,7 +184,7 @@ def twist(omega: Vec3, p_body: Vec3, p_body_rate: Vec3) -> DualVec:
 
 def pose_rate(a: DualQuat, xi: DualVec) -> DualQuat:
     """da/dt = 1/2 a (x) xi (2.58)."""
-    prod = mul(a, ((0.0,) + tuple(xi[0]), (0.0,) + tuple(xi[1])))
+    prod = mul(a, (_pure(xi[0]), _pure(xi[1])))
     return (_qscale(prod[0], 0.5), _qscale(prod[1], 0.5))
 
 

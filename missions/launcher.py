@@ -50,9 +50,13 @@ import time
 from pathlib import Path
 
 from companion.param_store import owner_only, private_dir
-from missions.parent_watch import PARENT_ENV
+from missions.parent_watch import GRACE_ENV, PARENT_ENV
 from missions.port_holder import port_holder
 from missions.scenario import load_scenario, resolve_scenario_path
+
+# s the simulator waits after the launcher dies (kill -9) before its own SIGTERM: its companions,
+# told at the same moment, stop on theirs first instead of on "the simulator closed the connection"
+SIM_PARENT_GRACE = 1.0
 
 
 class LaunchError(RuntimeError):
@@ -152,9 +156,10 @@ class Launch:
         self._log_files: list = []
         self.sim_addresses: list[str] = []
 
-    def _spawn(self, name: str, args: list[str], log: Path, cpus=None) -> subprocess.Popen:
+    def _spawn(self, name: str, args: list[str], log: Path, cpus=None, grace: float = 0.0) -> subprocess.Popen:
         env = {**os.environ, "MAVLINK20": "1", "PYTHONUNBUFFERED": "1",  # a log is up to date when read
-               PARENT_ENV: str(os.getpid())}  # the child dies with this process (missions/parent_watch.py)
+               PARENT_ENV: str(os.getpid()),  # the child dies with this process (missions/parent_watch.py)
+               GRACE_ENV: str(grace)}  # that many s later
         out = open(log, "w", opener=owner_only)
         # A child inherits the CPU mask of the thread that starts it: pin this thread for the
         # spawn and put it back (no preexec_fn, which is unsafe with threads; no taskset needed).
@@ -211,7 +216,8 @@ class Launch:
             sim_args += ["--targets-link", f"udpin:127.0.0.1:{self.targets_port}"]
         sim_log = self.state_root / "sitl.log"
         deadline = time.monotonic() + timeout
-        sim = self._spawn("the simulator", sim_args, sim_log, cpus=self.sim_cpus)
+        sim = self._spawn("the simulator", sim_args, sim_log, cpus=self.sim_cpus,
+                          grace=SIM_PARENT_GRACE)  # its companions stop first, as in stop()
         for line in _lines_until_ready(sim, "the simulator", sim_log, deadline, timeout):
             if line.startswith("vehicle "):
                 self.sim_addresses.append(line.split()[-1])

@@ -1192,10 +1192,12 @@ class MavlinkServer:
         running = self._param_tasks.pop(key, None)
         if running is not None:
             running.cancel()
-        task = asyncio.create_task(self._send_all_params(link, peer))
-        self._param_tasks[key] = task
-        task.add_done_callback(lambda done: self._param_tasks.pop(key, None) if self._param_tasks.get(key) is done
-                               else None)
+        task = self._param_tasks[key] = asyncio.create_task(self._send_all_params(link, peer))
+
+        def forget(done: asyncio.Task) -> None:  # unless a newer request already took its place
+            if self._param_tasks.get(key) is done:
+                del self._param_tasks[key]
+        task.add_done_callback(forget)
 
     async def _send_all_params(self, link, peer) -> None:
         for i, name in enumerate(self.params.names):

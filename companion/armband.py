@@ -130,14 +130,33 @@ def encode_datagram(s: ArmbandSample) -> bytes:
     return json.dumps(sample_to_record(s), separators=(",", ":")).encode()
 
 
+MAX_NESTING = 8  # a record nests 2 deep; json.loads recurses once per level
+
+
+def _check_nesting(text: str) -> None:
+    """ValueError for JSON nested deeper than MAX_NESTING, before json.loads sees it: how deep
+    json.loads goes is bounded only by sys.getrecursionlimit(), which others raise (hypothesis
+    does while a test runs), so a hostile datagram's cost should not depend on it."""
+    if text.count("[") + text.count("{") <= MAX_NESTING:  # too few brackets to nest deeper
+        return
+    depth = 0
+    for char in text:  # brackets inside strings count too: only ever stricter
+        if char in "[{":
+            depth += 1
+            if depth > MAX_NESTING:
+                raise ValueError(f"not a JSON record: nested deeper than {MAX_NESTING}")
+        elif char in "]}":
+            depth -= 1
+
+
 def decode_datagram(data: bytes) -> ArmbandSample:
     """The sample of one datagram; ValueError with a one-line reason."""
     try:
-        record = json.loads(data.decode("utf-8"))
+        text = data.decode("utf-8")
+        _check_nesting(text)
+        record = json.loads(text)
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(f"not a JSON record: {exc}") from None
-    except RecursionError:  # "[[[[...": deeper than the parser goes
-        raise ValueError("not a JSON record: nested too deep") from None
     return sample_from_record(record)
 
 
@@ -185,9 +204,12 @@ def _records(path: Path):
             for number, line in enumerate(f, 1):
                 if line.strip():
                     try:
+                        _check_nesting(line)
                         yield number, json.loads(line)
                     except json.JSONDecodeError as exc:
                         raise ValueError(f"{path}:{number}: not a JSON record: {exc.msg}") from None
+                    except ValueError as exc:
+                        raise ValueError(f"{path}:{number}: {exc}") from None
         elif suffix == ".csv":
             reader = csv.DictReader(f)
             missing = [c for c in CSV_HEADER if c not in (reader.fieldnames or ())]

@@ -76,3 +76,19 @@ def test_every_bad_datagram_is_refused_with_a_reason_and_good_ones_still_feed(ar
     sock.send(encode_datagram(ArmbandSample(t, GOOD.q, None, None, GOOD.emg, GOOD.pose)))
     settle(link, received + 2)
     assert link.fed == fed + 1
+
+
+def test_deep_nesting_is_refused_whatever_the_recursion_limit():
+    """Refused by its depth before json.loads, not by the RecursionError it raises only at the
+    default limit: raised (hypothesis raises it while a test runs), json.loads parses all 30,000
+    levels."""
+    import sys
+    from companion.armband import decode_datagram
+    deep = b"[" * 30_000 + b"]" * 30_000
+    old = sys.getrecursionlimit()
+    sys.setrecursionlimit(100_000)
+    try:
+        with pytest.raises(ValueError, match="nested deeper than"):
+            decode_datagram(deep)
+    finally:
+        sys.setrecursionlimit(old)
